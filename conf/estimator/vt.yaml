@@ -1,0 +1,13 @@
+# Variational technique (paper Eqs. 18-28, MODELING.md s.9). Default co-state form chosen by the
+# case-1 step-response comparison (docs/vt_forms.md).
+name: vt
+a_max_mps2: 1.0           # m/s^2, maximum wind acceleration; paper
+accel_sigma_mps2: ${sensors.accel_sigma_mps2}  # m/s^2, R = sigma^2 I; paper (from the sensor config)
+costate: leaky            # literal | leaky | algebraic (MODELING.md s.9); chosen by measurement
+leak_time_s: 0.1          # s, leak time constant of the leaky co-state; assumed, tuned on case 1
+algebraic_gain: 0.01      # lam = gain * G for the algebraic form; assumed
+solver: parallel          # parallel (Newton waveform relaxation, same result) | sequential
+window_samples: 100       # samples per parallel-solver window; assumed (speed only)
+tol_mps: 1.0e-11          # m/s, parallel-solver convergence; assumed (speed only)
+max_sweeps: 30            # parallel-solver sweeps per window before giving up; assumed
+use_true_state: ${sensors.vt_uses_true_state}  # paper: all states observable exactly for the VT

@@ -1,0 +1,5 @@
+# The VT with the leaky co-state (for the form comparison of docs/vt_forms.md).
+defaults:
+  - vt
+  - _self_
+costate: leaky

@@ -1,0 +1,22 @@
+"""Estimate the wind of a flight log: python scripts/estimate.py log=PATH estimator=vt|ekf"""
+
+import hydra
+
+from rotorwind.tasks.common import output_dir, report_errors, setup_torch
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="estimate")
+@report_errors
+def main(cfg):
+    from rotorwind.tasks.estimate import run
+
+    setup_torch()
+    r = run(cfg, output_dir())
+    print(
+        f"{r['estimator']}: {r['wall_time_s']:.2f} s, mean {r['mean_est_mps']}, "
+        f"rmse {r['rmse_mps']}"
+    )
+
+
+if __name__ == "__main__":
+    main()

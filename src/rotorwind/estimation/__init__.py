@@ -1,0 +1,1 @@
+"""Estimation: the network vehicle model, the variational technique and the Kalman-Bucy filter."""

@@ -1,0 +1,145 @@
+"""What every estimator takes and returns: flight logs in, `WindEstimate` out.
+
+Batches: a list of logs with the same time axis is stacked to (B, N, ...) tensors and estimated
+in one call; a single log is a batch of one.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..atomic import atomic_write
+from ..errors import LogFormatError
+from ..flight.log import FlightLog
+
+FORMAT = "rotorwind.windestimate/1"
+
+
+@dataclass
+class WindEstimate:
+    """Estimated wind of one flight.
+
+    t (N,) [s]; wind (N, 3) NED [m/s]; covered (N,) bool: samples whose measurements were used
+    (False inside dropouts, where the estimate is held or predicted); diagnostics: residual
+    norms, refresh count, envelope warnings, wall time...; config: the estimator's settings.
+    """
+
+    estimator: str
+    t: np.ndarray
+    wind: np.ndarray
+    covered: np.ndarray
+    diagnostics: dict = field(default_factory=dict)
+    config: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)  # name -> (N, ...) arrays, e.g. wind covariance
+
+    def save(self, path) -> Path:
+        meta = json.dumps(
+            {"estimator": self.estimator, "diagnostics": self.diagnostics, "config": self.config},
+            default=_plain,
+        )
+        arrays = {
+            "t": self.t,
+            "wind": self.wind,
+            "covered": self.covered,
+            **{f"extra_{k}": v for k, v in self.extra.items()},
+        }
+        return atomic_write(
+            path, lambda fh: np.savez(fh, meta=np.array(meta), format=np.array(FORMAT), **arrays)
+        )
+
+    @classmethod
+    def load(cls, path) -> WindEstimate:
+        with np.load(path, allow_pickle=False) as data:
+            entries = {k: data[k] for k in data.files}
+        if str(entries.get("format", "")) != FORMAT:
+            raise LogFormatError(f"{path}: not a rotorwind wind estimate")
+        meta = json.loads(str(entries["meta"]))
+        extra = {k[6:]: v for k, v in entries.items() if k.startswith("extra_")}
+        return cls(
+            meta["estimator"],
+            entries["t"],
+            entries["wind"],
+            entries["covered"],
+            meta["diagnostics"],
+            meta["config"],
+            extra,
+        )
+
+
+def _plain(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(type(obj).__name__)
+
+
+@dataclass
+class Batch:
+    """Stacked inputs of B flights on one time axis (float64 torch)."""
+
+    t: np.ndarray  # (N,)
+    dt: float
+    state: torch.Tensor  # (B, N, 12) state the model is evaluated at
+    controls: torch.Tensor  # (B, N, 4)
+    meas: torch.Tensor  # (B, N, m) the measurement each estimator fits
+    valid: torch.Tensor  # (B, N) bool: all of the sample's inputs finite
+
+
+def _field(log: FlightLog, name: str) -> np.ndarray:
+    value = getattr(log, name)
+    if value is None:
+        raise LogFormatError(f"the estimator needs field '{name}', which this log does not have")
+    return value
+
+
+def stack_logs(logs, state_field: str, meas_field: str, max_step_jitter: float = 1e-6) -> Batch:
+    """Validate and stack logs; the time axis must be uniform and shared by all of them."""
+    if isinstance(logs, FlightLog):
+        logs = [logs]
+    if not logs:
+        raise LogFormatError("no flight log given")
+    for log in logs:
+        log.validate(allow_nan=True)
+    t = logs[0].t
+    if t.size < 3:
+        raise LogFormatError(f"field 't': need at least 3 samples, got {t.size}")
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    bad = np.flatnonzero(np.abs(steps - dt) > max_step_jitter * max(dt, 1.0) + 1e-9)
+    if bad.size:
+        i = int(bad[0])
+        raise LogFormatError(
+            f"field 't': non-uniform sampling at row {i + 1} (step {steps[i]:.6g} s, median "
+            f"{dt:.6g} s); resample the log onto a uniform grid (see rotorwind.flight.logio)"
+        )
+    for j, log in enumerate(logs[1:], 1):
+        if log.t.shape != t.shape or not np.allclose(log.t, t, rtol=0, atol=1e-9):
+            raise LogFormatError(f"batched logs must share one time axis; log {j} differs")
+
+    def cat(name):
+        return torch.as_tensor(np.stack([_field(log, name) for log in logs]), dtype=torch.float64)
+
+    state, controls, meas = cat(state_field), cat("controls"), cat(meas_field)
+    valid = (
+        torch.isfinite(state).all(-1)
+        & torch.isfinite(controls).all(-1)
+        & torch.isfinite(meas).all(-1)
+    )
+    return Batch(t.copy(), dt, state, controls, meas, valid)
+
+
+def hold_last(x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    """Replace invalid samples (B, N, m) by the last valid one (first valid one at the start)."""
+    B, N = valid.shape
+    idx = torch.where(valid, torch.arange(N).expand(B, N), torch.zeros(B, N, dtype=torch.long))
+    idx = torch.cummax(idx, dim=1).values
+    first = valid.float().argmax(dim=1, keepdim=True)
+    idx = torch.where(valid.cumsum(1) == 0, first, idx)
+    filled = torch.gather(x, 1, idx.unsqueeze(-1).expand(-1, -1, x.shape[-1]))
+    return torch.nan_to_num(filled)

@@ -1,0 +1,101 @@
+"""The network-based vehicle model f_NN(x, u, w_e) and g_NN (Eqs. 8, 9, 11, 12).
+
+Same 6-DOF code as the simulator (`vehicle.dynamics.VehicleModel`); only the load model
+differs: coefficients come from a `CoefficientSet` (the exported networks by default) plus the
+stored constant rotary/control derivatives, instead of the analytic blade-element and shroud
+models.  Torch only (batched over any leading shape, float64, differentiable in w_e).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import torch
+
+from ..vehicle.aero import flow, to_body, velocity_parameter
+from ..vehicle.coefficients import rotor_scales
+from ..vehicle.dynamics import VehicleModel
+from ..vehicle.params import VehicleParams
+from ..vehicle.rotor import solve_inflow
+
+
+class EnvelopeCounter:
+    """Counts network evaluations outside the training box; warns once per run."""
+
+    def __init__(self, box: dict):
+        self.box = box
+        self.reset()
+
+    def reset(self):
+        self.outside = {"alpha": 0, "k": 0, "gamma": 0}
+        self.total = 0
+        self._warned = False
+
+    def update(self, alpha, k, gamma):
+        self.total += alpha.numel()
+        for name, v in (("alpha", alpha), ("k", k), ("gamma", gamma)):
+            lo, hi = self.box[name]
+            self.outside[name] += int(((v < lo) | (v > hi)).sum())
+
+    def warn_if_needed(self, context: str = "estimation"):
+        n = sum(self.outside.values())
+        if n and not self._warned:
+            self._warned = True
+            warnings.warn(
+                f"{context}: {n} network evaluations outside the training box "
+                f"(alpha {self.outside['alpha']}, k {self.outside['k']}, gamma "
+                f"{self.outside['gamma']} of {self.total}); estimates there are extrapolated",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+
+
+class NetworkLoads:
+    """Loads from zero-rate network coefficients + constant rotary and control derivatives."""
+
+    def __init__(self, params: VehicleParams, coefs, track_envelope: bool = True):
+        self.params, self.coefs = params, coefs
+        self.fs, self.ms = rotor_scales(params)
+        self.envelope = EnvelopeCounter(coefs.box) if track_envelope else None
+        # Transposed once: rows of the stacked inputs times these give the 6 coefficients.
+        self.rot_rate = coefs.rotor_rate_derivatives.T.contiguous()
+        self.rot_ctrl = coefs.rotor_control_derivatives.T.contiguous()
+        self.shr_rate = coefs.shroud_rate_derivatives.T.contiguous()
+        self.u_ref = coefs.controls_ref
+
+    def __call__(self, ur, vr, wr, p, q, r, dA, dB, dC, dP):
+        P, rp = self.params, self.params.rotor
+        f = flow(ur, vr, wr)
+        vt = rp.tip_speed
+        gamma = f.V / vt
+        rates = torch.stack(torch.broadcast_tensors(p, q, r), -1)
+        ctrl = torch.stack(torch.broadcast_tensors(dA, dB, dC, dP), -1) - self.u_ref
+        rot = torch.stack(to_body(*self.coefs.rotor(f.alpha, gamma).unbind(-1), f), -1)
+        rot = rot + (rates / rp.omega) @ self.rot_rate + ctrl @ self.rot_ctrl
+        cx, cy, cz, cl, cm, cn = rot.unbind(-1)
+        mu2 = (ur * ur + vr * vr) / (vt * vt)
+        li = solve_inflow(cz, 0.0, mu2, wr / vt, rp.vrs_min_inflow, rp.newton_iterations)
+        v_R = li * vt
+        k, vf = velocity_parameter(f.V, wr, v_R)
+        if self.envelope is not None:
+            with torch.no_grad():
+                self.envelope.update(f.alpha, k, gamma)
+        shr = torch.stack(to_body(*self.coefs.shroud(f.alpha, k).unbind(-1), f), -1)
+        shr = shr + (rates * (P.diameter / 2 / vf).unsqueeze(-1)) @ self.shr_rate
+        qs = 0.5 * P.rho * vf * vf * P.area
+        sx, sy, sz, sl, sm, sn = shr.unbind(-1)
+        qsd = qs * P.diameter
+        loads = (
+            -self.fs * cx + qs * sx,
+            -self.fs * cy + qs * sy,
+            -self.fs * cz + qs * sz,
+            self.ms * cl + qsd * sl,
+            self.ms * cm + qsd * sm,
+            self.ms * cn + qsd * sn,
+        )
+        return loads, {"v_R": v_R, "k": k, "alpha": f.alpha, "gamma": gamma, "V": f.V, "Vf": vf}
+
+
+def network_model(params: VehicleParams, coefs) -> VehicleModel:
+    """f_NN and g_NN: the shared 6-DOF equations with network loads."""
+    return VehicleModel(params, NetworkLoads(params, coefs))

@@ -1,0 +1,225 @@
+"""The variational technique (paper Eqs. 18-28, MODELING.md s.9).
+
+Co-state pair, discretised at the log rate (sample n, step dt):
+
+    G_n     = (dg/dw)^T R^-1 (z_n - g_NN(x_n, u_n, w_n))     one reverse-mode VJP, never a Jacobian
+    lam_n+1 = rho lam_n + beta G_n
+    w_n+1   = w_n + dt a_MAX tanh(|lam_n+1|) lam_n+1 / |lam_n+1|
+
+with the co-state form selecting (rho, beta):
+
+- ``literal``   rho = 1, beta = dt: lam' = G, the pair as printed (an undamped oscillator);
+- ``leaky``     rho = exp(-dt / tau), beta = dt: lam' = G - lam / tau (damped co-state);
+- ``algebraic`` rho = 0, beta = c: lam = c G, the instantaneous gradient (a saturated descent).
+
+The update of lam before w is the symplectic (semi-implicit) Euler scheme: it neither adds nor
+removes energy from the literal oscillator, so the comparison of the forms is not coloured by
+the integrator.  One g evaluation and one VJP per sample.  A sample with any non-finite input
+(a dropout) freezes both lam and w: the estimate is held through the gap.
+
+Two solvers give the same discrete solution:
+- ``sequential``: the recursion above, one batched model call per sample;
+- ``parallel`` (default): Newton waveform relaxation over windows of samples.  Each sweep
+  evaluates g and the VJP for the whole window in one batched call at the previous sweep's
+  trajectory, then runs the cheap 3-D recursion with G linearised around it,
+  G(w) ~ G(w_bar) - J^T R^-1 J (w - w_bar), J from one batched reverse pass per window.  At
+  convergence w == w_bar, so the result is the sequential solution (to `tol`), not an
+  approximation of it; the linearisation only decides how fast the sweeps converge.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from .. import config as C
+from ..errors import ConfigError, RotorwindError
+from .base import Batch, WindEstimate, hold_last
+
+COSTATES = ("literal", "leaky", "algebraic")
+SOLVERS = ("sequential", "parallel")
+
+
+@dataclass(frozen=True)
+class VTConfig:
+    a_max: float = 1.0  # m/s^2, paper
+    accel_sigma: float = 0.05  # m/s^2, paper; R = sigma^2 I
+    costate: str = "leaky"
+    leak_time: float = 0.3  # s, leaky co-state time constant
+    algebraic_gain: float = 0.01  # (m s)/(m/s^2)..., lam = c G for the algebraic form
+    solver: str = "parallel"
+    window: int = 100  # samples per Newton window (parallel solver)
+    tol: float = 1e-11  # m/s, sweep convergence on w
+    max_sweeps: int = 30
+    use_true_state: bool = True  # paper: all states observable exactly for the VT
+
+    @classmethod
+    def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
+        cfg = C.to_plain(cfg)
+        costate = str(C.get(cfg, "costate", prefix))
+        if costate not in COSTATES:
+            raise ConfigError(prefix + "costate", f"unknown form {costate!r}; one of {COSTATES}")
+        solver = str(C.get(cfg, "solver", prefix))
+        if solver not in SOLVERS:
+            raise ConfigError(prefix + "solver", f"unknown solver {solver!r}; one of {SOLVERS}")
+        return cls(
+            a_max=C.positive(cfg, "a_max_mps2", prefix),
+            accel_sigma=C.positive(cfg, "accel_sigma_mps2", prefix),
+            costate=costate,
+            leak_time=C.positive(cfg, "leak_time_s", prefix),
+            algebraic_gain=C.positive(cfg, "algebraic_gain", prefix),
+            solver=solver,
+            window=int(C.number(cfg, "window_samples", prefix, lo=1)),
+            tol=C.positive(cfg, "tol_mps", prefix),
+            max_sweeps=int(C.number(cfg, "max_sweeps", prefix, lo=1)),
+            use_true_state=bool(C.get(cfg, "use_true_state", prefix)),
+        )
+
+    def recursion(self, dt: float) -> tuple[float, float]:
+        """(rho, beta) of lam_n+1 = rho lam_n + beta G_n for the chosen co-state form."""
+        if self.costate == "literal":
+            return 1.0, dt
+        if self.costate == "leaky":
+            return math.exp(-dt / self.leak_time), dt
+        return 0.0, self.algebraic_gain
+
+
+def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
+    """a_MAX tanh(|lam|) lam / |lam| (zero at lam = 0), for (B, 3) arrays."""
+    n = np.sqrt((lam * lam).sum(-1, keepdims=True))
+    scale = np.where(n > 0, a_max * np.tanh(n) / np.where(n > 0, n, 1.0), 0.0)
+    return scale * lam
+
+
+class VariationalEstimator:
+    """VT wind estimator over a network (or analytic) vehicle model."""
+
+    name = "vt"
+
+    def __init__(self, model, cfg: VTConfig):
+        self.model, self.cfg = model, cfg
+        self.r_inv = 1.0 / cfg.accel_sigma**2
+
+    # -- model pieces ------------------------------------------------------------------------
+    def _gradient(self, x, u, z, w, need_jacobian: bool):
+        """G = J^T R^-1 (z - g) at (x, u, w) for (..., 3) w; optionally M = -J^T R^-1 J."""
+        w = w.detach().requires_grad_(True)
+        g = self.model.specific_force(x, u, w)
+        resid = (z - g).detach()
+        (G,) = torch.autograd.grad(
+            g, w, grad_outputs=self.r_inv * resid, retain_graph=need_jacobian
+        )
+        M = None
+        if need_jacobian:
+            rows = [
+                torch.autograd.grad(g[..., i].sum(), w, retain_graph=i < 2)[0] for i in range(3)
+            ]
+            J = torch.stack(rows, -2)  # (..., 3 outputs, 3 wind)
+            M = -self.r_inv * J.transpose(-1, -2) @ J
+        return G.detach(), M, resid
+
+    # -- solvers -------------------------------------------------------------------------------
+    def _sequential(self, b: Batch, x, u, z):
+        B, N = b.valid.shape
+        rho, beta = self.cfg.recursion(b.dt)
+        lam = np.zeros((B, 3))
+        w = np.zeros((B, 3))
+        out = np.zeros((B, N, 3))
+        rnorm = np.zeros((B, N))
+        valid = b.valid.numpy()
+        for n in range(N):
+            out[:, n] = w
+            G, _, r = self._gradient(x[:, n], u[:, n], z[:, n], torch.from_numpy(w), False)
+            rnorm[:, n] = r.norm(dim=-1).numpy()
+            ok = valid[:, n : n + 1]
+            lam_new = rho * lam + beta * G.numpy()
+            lam = np.where(ok, lam_new, lam)
+            w = np.where(ok, w + b.dt * _accel_dir(lam, self.cfg.a_max), w)
+        return out, rnorm, {"sweeps": N}
+
+    def _parallel(self, b: Batch, x, u, z):
+        B, N = b.valid.shape
+        rho, beta = self.cfg.recursion(b.dt)
+        dt, a_max, W = b.dt, self.cfg.a_max, self.cfg.window
+        lam, w = np.zeros((B, 3)), np.zeros((B, 3))
+        out, rnorm = np.zeros((B, N, 3)), np.zeros((B, N))
+        valid = b.valid.numpy()
+        sweeps, worst = 0, 0.0
+        for n0 in range(0, N, W):
+            n1 = min(n0 + W, N)
+            xs, us, zs, ok = x[:, n0:n1], u[:, n0:n1], z[:, n0:n1], valid[:, n0:n1, None]
+            w_bar = np.repeat(w[:, None], n1 - n0, axis=1)  # guess: hold the last estimate
+            M = None
+            for sweep in range(self.cfg.max_sweeps):
+                G, M_new, r = self._gradient(xs, us, zs, torch.from_numpy(w_bar), M is None)
+                if M is None:
+                    M = M_new.numpy()
+                G = G.numpy()
+                traj, lam_end, w_end = self._recursion(
+                    G, M, w_bar, ok, lam, w, rho, beta, dt, a_max
+                )
+                change = float(np.abs(traj - w_bar).max())
+                w_bar = traj
+                sweeps += 1
+                if change < self.cfg.tol:
+                    break
+            else:
+                raise RotorwindError(
+                    f"VT parallel solver: window at t = {b.t[n0]:.2f} s did not converge in "
+                    f"{self.cfg.max_sweeps} sweeps (last change {change:.2e} m/s); use "
+                    "estimator.solver=sequential or a shorter estimator.window_samples"
+                )
+            worst = max(worst, change)
+            out[:, n0:n1] = w_bar
+            rnorm[:, n0:n1] = r.norm(dim=-1).numpy()
+            lam, w = lam_end, w_end
+        return out, rnorm, {"sweeps": sweeps, "windows": -(-N // W), "last_change_mps": worst}
+
+    @staticmethod
+    def _recursion(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
+        """The 3-D recursion over one window with G linearised about w_bar; (B, W, 3) arrays."""
+        traj = np.empty_like(w_bar)
+        for n in range(w_bar.shape[1]):
+            traj[:, n] = w
+            g = G[:, n] + np.einsum("bij,bj->bi", M[:, n], w - w_bar[:, n])
+            lam_new = rho * lam + beta * g
+            lam = np.where(ok[:, n], lam_new, lam)
+            w = np.where(ok[:, n], w + dt * _accel_dir(lam, a_max), w)
+        return traj, lam, w
+
+    # -- public ----------------------------------------------------------------------------------
+    def estimate_batch(self, b: Batch) -> list[WindEstimate]:
+        start = time.perf_counter()
+        env = getattr(self.model.loads, "envelope", None)
+        if env is not None:
+            env.reset()
+        x, u, z = (hold_last(v, b.valid) for v in (b.state, b.controls, b.meas))
+        with torch.enable_grad():
+            solve = self._parallel if self.cfg.solver == "parallel" else self._sequential
+            wind, rnorm, info = solve(b, x, u, z)
+        wall = time.perf_counter() - start
+        if env is not None:
+            env.warn_if_needed("VT")
+        envelope = dict(env.outside) if env is not None else {}
+        valid = b.valid.numpy()
+        return [
+            WindEstimate(
+                "vt",
+                b.t,
+                wind[i],
+                valid[i],
+                diagnostics={
+                    "wall_time_s": wall,
+                    "batch_size": len(wind),
+                    "residual_rms_mps2": float(np.sqrt(np.mean(rnorm[i] ** 2))),
+                    "envelope_outside": envelope,
+                    **info,
+                },
+                config=asdict(self.cfg),
+            )
+            for i in range(len(wind))
+        ]

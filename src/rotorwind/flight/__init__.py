@@ -1,0 +1,1 @@
+"""Flight: wind and turbulence, stability augmentation, sensors, closed-loop simulation, logs."""

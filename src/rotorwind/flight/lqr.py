@@ -1,0 +1,93 @@
+"""LQR stability augmentation with gain rescheduling (paper Eqs. 13-17, MODELING.md s.6).
+
+The regulator acts on the nine states u..r; positions carry no weight (their integrator modes
+make the 12-state Riccati problem unsolvable).  It therefore holds attitude and heading (psi is
+weighted) and lets position and altitude drift.  The trim (x_ref, u_ref) stays the reference of
+dx in u = u_ref - Gamma dx; only Gamma is recomputed, at the current state and controls, when a
+state moves more than `threshold` of its reference value from the last linearisation point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from .. import config as C
+from ..vehicle.dynamics import VehicleModel
+from ..vehicle.linear import linearise_fd
+from ..vehicle.trim import Trim
+
+N_REG = 9  # regulated states u..r
+
+
+@dataclass(frozen=True)
+class LQRConfig:
+    q_diag: tuple  # 9 state weights (paper: 0, 1/V_ref, 1/V_ref, 1 x 6)
+    r_diag: tuple  # 4 control weights (paper: 1)
+    threshold: float  # relative drift that triggers a gain refresh (paper: 0.10)
+    rate_ref_factor: float  # rate reference = factor * V_f / D (paper: 0.01)
+
+    @classmethod
+    def from_config(cls, cfg, speed_ref: float, prefix: str = "controller.") -> LQRConfig:
+        cfg = C.to_plain(cfg)
+        qv = 1.0 / max(speed_ref, 1.0)  # paper: Q_v = Q_w = 1/V_REF
+        q = (
+            C.number(cfg, "q_u", prefix, lo=0.0),
+            qv * C.number(cfg, "q_vw_times_vref", prefix, lo=0.0),
+            qv * C.number(cfg, "q_vw_times_vref", prefix, lo=0.0),
+            *C.vector(cfg, "q_angles_rates", 6, prefix, lo=0.0),
+        )
+        return cls(
+            q_diag=q,
+            r_diag=C.vector(cfg, "r_controls", 4, prefix, lo=0.0, strict_lo=True),
+            threshold=C.number(cfg, "reschedule_threshold", prefix, lo=0.0, strict_lo=True),
+            rate_ref_factor=C.positive(cfg, "rate_ref_factor", prefix),
+        )
+
+
+def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Gamma = R^-1 B^T M with M from the continuous algebraic Riccati equation (Eq. 16)."""
+    M = solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ M)
+
+
+class StabilityAugmentation:
+    """u = u_ref - Gamma (x - x_ref) on the nine states u..r, Gamma rescheduled on drift."""
+
+    def __init__(self, model: VehicleModel, trim: Trim, cfg: LQRConfig):
+        self.model, self.trim, self.cfg = model, trim, cfg
+        self.x_ref = np.asarray(trim.state[:N_REG])
+        self.u_ref = np.asarray(trim.controls)
+        vf = float(trim.aux["Vf"])
+        self.scale = np.array(
+            [vf] * 3 + [math.pi / 2] * 3 + [cfg.rate_ref_factor * vf / model.params.diameter] * 3
+        )
+        self.Q, self.R = np.diag(cfg.q_diag), np.diag(cfg.r_diag)
+        self.refreshes = 0
+        self._design(trim.state, trim.controls)
+        self.refreshes = 0  # the initial design is not a refresh
+
+    def _design(self, x, u, w=(0.0, 0.0, 0.0)):
+        lin = linearise_fd(self.model, x, u, w)
+        self.A, self.B = lin.A[:N_REG, :N_REG], lin.B[:N_REG]
+        self.gain = lqr_gain(self.A, self.B, self.Q, self.R)
+        self.x_lin = np.asarray(x[:N_REG], dtype=float)
+        self.refreshes += 1
+
+    def closed_loop_eigenvalues(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A - self.B @ self.gain)
+
+    def open_loop_eigenvalues(self) -> np.ndarray:
+        return np.linalg.eigvals(self.A)
+
+    def __call__(self, x) -> tuple:
+        """Controls for state x (12 components); refreshes Gamma when x drifted too far."""
+        xr = np.asarray(x[:N_REG])
+        u = self.u_ref - self.gain @ (xr - self.x_ref)
+        if np.max(np.abs(xr - self.x_lin) / self.scale) > self.cfg.threshold:
+            self._design(x, tuple(u))
+            u = self.u_ref - self.gain @ (xr - self.x_ref)
+        return tuple(u.tolist())

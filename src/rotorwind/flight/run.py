@@ -1,0 +1,127 @@
+"""From configs to a logged flight: trim, LQR, wind, closed-loop simulation, sensor noise."""
+
+from __future__ import annotations
+
+import platform
+from dataclasses import dataclass
+
+import numpy as np
+import scipy
+import torch
+from tqdm.auto import tqdm
+
+from .. import __version__
+from ..config import to_plain
+from ..vehicle.dynamics import AnalyticLoads, VehicleModel
+from ..vehicle.params import VehicleParams
+from ..vehicle.trim import Trim, trim_level
+from .cases import Case
+from .log import FlightLog
+from .lqr import LQRConfig, StabilityAugmentation
+from .sensors import SensorNoise
+from .simulate import SimConfig, SimResult, simulate
+from .wind import build_wind
+
+
+@dataclass
+class Setup:
+    """Everything a simulated flight is built from, validated at construction."""
+
+    params: VehicleParams
+    lqr: LQRConfig
+    sim: SimConfig
+    sensors: SensorNoise
+    case: Case
+    raw: dict  # the plain config, recorded in the log's meta
+
+    @classmethod
+    def from_config(cls, cfg) -> Setup:
+        """cfg: mapping with keys vehicle, controller, sim, sensors, case (a Hydra config)."""
+        cfg = to_plain(cfg)
+        case = Case.from_config(cfg.get("case"))
+        return cls(
+            params=VehicleParams.from_config(cfg.get("vehicle")),
+            lqr=LQRConfig.from_config(cfg.get("controller"), case.speed),
+            sim=SimConfig.from_config(cfg.get("sim")),
+            sensors=SensorNoise.from_config(cfg.get("sensors")),
+            case=case,
+            raw={k: cfg.get(k) for k in ("vehicle", "controller", "sim", "sensors", "case")},
+        )
+
+
+def versions() -> dict:
+    return {
+        "rotorwind": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "scipy": scipy.__version__,
+        "torch": torch.__version__,
+    }
+
+
+def initial_wind(case: Case) -> tuple:
+    """The steady part of the wind at t = 0 (mean, step or sinusoid; no turbulence): the
+    vehicle starts trimmed in it, so a mean wind does not start the flight with a transient."""
+    steady = {k: v for k, v in case.wind.items() if k != "turbulence"}
+    w = build_wind(steady, case.speed, case.altitude).sample(np.zeros(1), None)
+    return tuple(float(v) for v in w[0])
+
+
+@dataclass
+class Flight:
+    log: FlightLog
+    trim: Trim
+    sas: StabilityAugmentation
+    result: SimResult
+
+
+def fly(setup: Setup, progress: bool = True) -> Flight:
+    """Simulate the setup's case under the LQR and return the noisy flight log."""
+    case, sim = setup.case, setup.sim
+    model = VehicleModel(setup.params, AnalyticLoads(setup.params))
+    trim = trim_level(model, case.speed, case.altitude, wind=initial_wind(case))
+    sas = StabilityAugmentation(model, trim, setup.lqr)
+    wind_rng, sensor_rng = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(case.seed).spawn(2)
+    )
+    wind = build_wind(case.wind, case.speed, case.altitude)
+    n_steps = round(case.duration / sim.dt)
+    wind_half = wind.sample(np.arange(2 * n_steps + 1) * (sim.dt / 2), wind_rng)
+    with tqdm(
+        total=n_steps,
+        desc=f"simulate {case.name}",
+        unit="step",
+        disable=not progress,
+        mininterval=0.5,
+        leave=False,
+    ) as bar:
+        result = simulate(
+            model,
+            sas,
+            wind_half,
+            trim.state,
+            n_steps,
+            sim,
+            progress=lambda n: bar.update(n - bar.n) if n % 500 == 0 else None,
+        )
+    state_meas, accel_meas = setup.sensors.measure(result.state, result.accel, sensor_rng)
+    meta = {
+        "case": case.name,
+        "seed": case.seed,
+        "config": setup.raw,
+        "versions": versions(),
+        "vehicle_digest": setup.params.digest(),
+        "log_rate_hz": 1.0 / (sim.dt * sim.log_every),
+    }
+    log = FlightLog(
+        t=result.t,
+        state=state_meas,
+        accel=accel_meas,
+        controls=result.controls,
+        state_true=result.state,
+        state_dot_true=result.state_dot,
+        accel_true=result.accel,
+        wind_true=result.wind,
+        meta=meta,
+    )
+    return Flight(log.validate(), trim, sas, result)

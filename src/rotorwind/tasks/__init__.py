@@ -1,0 +1,1 @@
+"""Plain functions behind the scripts: each takes a composed config and an output folder."""

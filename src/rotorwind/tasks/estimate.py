@@ -1,0 +1,61 @@
+"""`scripts/estimate.py`: run VT or EKF on a flight log, write the estimate and a figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import write_json
+from ..config import to_plain
+from ..estimation.factory import build_estimator, coefficient_set, estimate
+from ..estimation.figures import wind_figure
+from ..flight.logio import read_log
+from ..flight.sensors import SensorNoise
+from ..vehicle.params import VehicleParams
+
+
+def scores(t, est, truth, start: float) -> dict:
+    keep = t >= start
+    if not keep.any():
+        keep = np.ones_like(t, dtype=bool)
+    out = {
+        "score_window_s": [float(t[keep][0]), float(t[keep][-1])],
+        "mean_est_mps": est[keep].mean(0).tolist(),
+    }
+    if truth is None:  # a real flight: nothing to score against
+        out.update(rmse_mps=None, mean_true_mps=None)
+        return out
+    err = est[keep] - truth[keep]
+    out["rmse_mps"] = np.sqrt((err**2).mean(0)).tolist()
+    out["mean_true_mps"] = truth[keep].mean(0).tolist()
+    return out
+
+
+def run(cfg, out_dir: Path) -> dict:
+    cfg = to_plain(cfg)
+    params = VehicleParams.from_config(cfg["vehicle"])
+    sensors = SensorNoise.from_config(cfg["sensors"])
+    name = cfg["estimator"].get("name")
+    log = read_log(cfg["log"], estimators=(name,) if name in ("vt", "ekf") else ("vt", "ekf"))
+    coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
+    estimator = build_estimator(cfg["estimator"], params, sensors, coefs)
+    (est,) = estimate(estimator, log)
+    out_dir = Path(out_dir)
+    est.save(out_dir / "estimate.npz")
+    result = {
+        "estimator": est.estimator,
+        "log": str(cfg["log"]),
+        "wall_time_s": est.diagnostics["wall_time_s"],
+        **scores(est.t, est.wind, log.wind_true, float(cfg.get("score_from_s", 0.0))),
+        "diagnostics": est.diagnostics,
+    }
+    wind_figure(
+        est.t,
+        log.wind_true,
+        {est.estimator: est.wind},
+        out_dir / "estimate.png",
+        title=f"{est.estimator.upper()} on {Path(cfg['log']).name}",
+    )
+    write_json(out_dir / "estimate.json", result)
+    return result

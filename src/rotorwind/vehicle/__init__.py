@@ -1,0 +1,1 @@
+"""Vehicle: parameters, coaxial blade-element rotor, shroud aerodynamics, 6-DOF equations, trim."""
