@@ -99,3 +99,14 @@ class NetworkLoads:
 def network_model(params: VehicleParams, coefs) -> VehicleModel:
     """f_NN and g_NN: the shared 6-DOF equations with network loads."""
     return VehicleModel(params, NetworkLoads(params, coefs))
+
+
+def wind_jacobian(model: VehicleModel, x, u, w, create_graph: bool = False):
+    """g = specific force at (x, u, w) and J = dg/dw (..., 3, 3), from 3 batched reverse passes
+    (each sample's output depends only on its own wind, so summing over samples is exact)."""
+    with torch.enable_grad():
+        w = w.detach().requires_grad_(True)
+        g = model.specific_force(x, u, w)
+        rows = [torch.autograd.grad(g[..., i].sum(), w, retain_graph=True,
+                                    create_graph=create_graph)[0] for i in range(3)]
+    return g, torch.stack(rows, -2)

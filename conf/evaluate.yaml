@@ -1,0 +1,33 @@
+# python scripts/evaluate.py hydra.run.dir=DIR  (what `make evaluate` runs)
+defaults:
+  - vehicle: shrouded_fan
+  - controller: lqr
+  - sim: default
+  - sensors: paper
+  - estimator@vt: vt
+  - estimator@ekf: ekf
+  - paper: numbers
+  - _self_
+
+cases: [case1, case2, case3, case4, case5]
+seed: null                # null: each case's own seed (conf/case/*.yaml); an int overrides all (Monte Carlo)
+duration_s: null          # null: each case's duration; a number shortens every case (tests, quick looks)
+checkpoints: null         # folder of exported networks; null = the shipped checkpoints/
+coefficients: networks    # networks | analytic (ablation without surrogate error)
+ekf_turbulence_from_case: true  # paper: V of Eq. (33) = diag of the case's turbulence sigma^2
+# Sensor variants, the first is primary (results.json "cases"). The paper's Table 2 sigma_y of
+# 4.7e-5 m/s for the VT is far below what 0.05 m/s^2 accelerometer noise allows (see the
+# Cramer-Rao bound in the report): its figures look noise-free, so both are run.
+variants:
+  - name: paper           # the paper's sensor sigmas (MODELING.md s.8), as noise
+    sensors: {}
+  - name: noise_free      # the same R in the estimators, no noise in the measurements
+    sensors: {accel_sigma_mps2: 0.0, velocity_sigma_mps: 0.0, angle_sigma_rad: 0.0, rate_sigma_radps: 0.0, position_xy_sigma_m: 0.0, position_z_sigma_m: 0.0}
+verbose: false
+
+hydra:
+  run:
+    dir: runs/evaluate/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: seed=${seed}
