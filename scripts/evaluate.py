@@ -14,8 +14,10 @@ def main(cfg):
     out = output_dir()
     res = evaluate(cfg, out)
     failed = [c["name"] for c in res["checks"][res["primary_variant"]] if not c["pass"]]
-    print(f"evaluation done in {res['wall_time_s']:.1f} s -> {out}/report.md "
-          f"({len(failed)} of the paper's bars missed with {res['primary_variant']} sensors)")
+    print(
+        f"evaluation done in {res['wall_time_s']:.1f} s -> {out}/report.md "
+        f"({len(failed)} of the paper's bars missed with {res['primary_variant']} sensors)"
+    )
 
 
 if __name__ == "__main__":

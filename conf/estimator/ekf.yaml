@@ -3,9 +3,10 @@
 name: ekf
 turbulence_sigma_mps: [0.2, 0.2, 0.2]  # m/s, V = diag(sigma^2) of Eq. (33); paper uses the case's sigma (the evaluation passes it)
 wind_model: random_walk   # random_walk | gauss_markov: process model of the wind states
-wind_process_sigma: 3.0   # m/s/sqrt(s), sqrt of the wind-state noise intensity; assumed, tuned on case 1
+wind_process_sigma: 0.5   # m/s/sqrt(s), sqrt of the wind-state random-walk intensity; assumed, tuned on the noise-free case-1 step
 gauss_markov_time_s: 10.0 # s, correlation time of the gauss_markov wind model; assumed
-state_process_sigma: [0.01, 0.01, 0.01, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001, 0.1, 0.1, 0.1]  # model-error noise per state (SI/s^0.5); assumed
+state_process_sigma: [0.001, 0.001, 0.001, 1.0e-4, 1.0e-4, 1.0e-4, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01]  # model-error noise per state [unit/sqrt(s)]; assumed: rates 0.01 for the moment-model error of constant derivatives, > 0 keeps the Riccati problem stabilisable
 refresh_threshold: 0.05   # relative state drift that refreshes A, H, K; paper: 5 %
 rate_ref_factor: 0.01     # rate reference = this * V_f / D [rad/s]; paper (as the LQR)
 jacobian: autograd        # autograd | central_difference (the paper's)
+measurement_intensity: sigma2_dt  # R = sigma^2 dt (continuous equivalent of samples every dt) | sigma2 (R = sigma^2 literally)

@@ -14,7 +14,9 @@ problem has its stabilising solution.
 K, A, H are refreshed when any state (velocities, angles, rates, wind estimate) moves more than
 `refresh_threshold` of its reference value (V_f for velocities and wind, pi/2 for angles,
 0.01 V_f / D for rates) from the last linearisation point.  Eq. (35) is integrated with RK4 at
-the log rate; measurements at the half step are linearly interpolated, controls held.  A sample
+the log rate; measurements at the half step are linearly interpolated, controls held.
+R is the measurement-noise intensity of the continuous filter: sigma^2 dt for samples of
+variance sigma^2 every dt (configurable, `measurement_intensity`).  A sample
 with a non-finite measurement contributes no innovation: the filter predicts through the gap.
 """
 
@@ -35,6 +37,7 @@ from .base import Batch, WindEstimate, hold_last
 
 WIND_MODELS = ("random_walk", "gauss_markov")
 JACOBIANS = ("autograd", "central_difference")
+INTENSITIES = ("sigma2_dt", "sigma2")
 
 
 @dataclass(frozen=True)
@@ -42,12 +45,13 @@ class EKFConfig:
     state_sigma: tuple  # 12 measurement sigmas (R = sigma^2)
     turbulence_sigma: tuple = (0.2, 0.2, 0.2)  # m/s, V of Eq. (33)
     wind_model: str = "random_walk"
-    wind_process_sigma: float = 0.3  # m/s/sqrt(s): sqrt of the wind-state noise intensity
+    wind_process_sigma: float = 0.5  # m/s/sqrt(s): sqrt of the wind-state noise intensity
     gauss_markov_time: float = 10.0  # s, T_w of the first-order Gauss-Markov wind model
-    state_process_sigma: tuple = (0.01,) * 3 + (1e-3,) * 3 + (1e-3,) * 3 + (0.1,) * 3
+    state_process_sigma: tuple = (1e-3,) * 3 + (1e-4,) * 3 + (1e-2,) * 6
     refresh_threshold: float = 0.05  # paper: 5 %
     rate_ref_factor: float = 0.01  # rate reference = factor * V_f / D (as the LQR)
     jacobian: str = "autograd"
+    measurement_intensity: str = "sigma2_dt"
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> EKFConfig:
@@ -55,6 +59,11 @@ class EKFConfig:
         wm = str(C.get(cfg, "wind_model", prefix))
         if wm not in WIND_MODELS:
             raise ConfigError(prefix + "wind_model", f"unknown {wm!r}; one of {WIND_MODELS}")
+        intensity = str(C.get(cfg, "measurement_intensity", prefix))
+        if intensity not in INTENSITIES:
+            raise ConfigError(
+                prefix + "measurement_intensity", f"unknown {intensity!r}; one of {INTENSITIES}"
+            )
         jac = str(C.get(cfg, "jacobian", prefix))
         if jac not in JACOBIANS:
             raise ConfigError(prefix + "jacobian", f"unknown {jac!r}; one of {JACOBIANS}")
@@ -70,7 +79,17 @@ class EKFConfig:
             refresh_threshold=C.positive(cfg, "refresh_threshold", prefix),
             rate_ref_factor=C.positive(cfg, "rate_ref_factor", prefix),
             jacobian=jac,
+            measurement_intensity=intensity,
         )
+
+
+def kalman_bucy_gain(A, C, Q, R):
+    """Steady-state gain K = P C^T R^-1 with A P + P A^T - P C^T R^-1 C P + Q = 0 (Eq. 33)."""
+    try:
+        P = solve_continuous_are(A.T, C.T, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RotorwindError(f"EKF: Riccati equation has no stabilising solution ({exc})") from exc
+    return P @ C.T @ np.linalg.inv(R), P
 
 
 class KalmanBucyFilter:
@@ -82,10 +101,18 @@ class KalmanBucyFilter:
         self.model, self.cfg = model, cfg
         if any(s <= 0 for s in cfg.state_sigma):
             raise ConfigError("sensors", "every state sigma must be > 0 for the EKF's R")
-        self.R = np.diag(np.square(cfg.state_sigma))
-        self.R_inv = np.diag(1.0 / np.square(cfg.state_sigma))
+        self.sigma2 = np.square(cfg.state_sigma)
+        self.set_sample_time(1.0)
         self.C = np.hstack([np.eye(12), np.zeros((12, 3))])
         self.wind_decay = 1.0 / cfg.gauss_markov_time if cfg.wind_model == "gauss_markov" else 0.0
+
+    def set_sample_time(self, dt: float) -> None:
+        """R of the continuous filter.  Samples every dt with variance sigma^2 carry the
+        information of continuous white noise of intensity sigma^2 dt ("sigma2_dt", default);
+        "sigma2" uses sigma^2 itself as the intensity (R literally from the paper's values),
+        which weighs the measurements 1/dt times less."""
+        scale = dt if self.cfg.measurement_intensity == "sigma2_dt" else 1.0
+        self.R = np.diag(self.sigma2 * scale)
 
     # -- linearisation and gain ---------------------------------------------------------------
     def _jacobians(self, x, u, w):
@@ -112,13 +139,7 @@ class KalmanBucyFilter:
         Q[:12, :12] = H @ np.diag(np.square(self.cfg.turbulence_sigma)) @ H.T
         Q[:12, :12] += np.diag(np.square(self.cfg.state_process_sigma))
         Q[12:, 12:] = self.cfg.wind_process_sigma**2 * np.eye(3)
-        try:
-            P = solve_continuous_are(Aa.T, self.C.T, Q, self.R)
-        except (np.linalg.LinAlgError, ValueError) as exc:
-            raise RotorwindError(
-                f"EKF: Riccati equation has no stabilising solution ({exc})"
-            ) from exc
-        return P @ self.C.T @ self.R_inv, P
+        return kalman_bucy_gain(Aa, self.C, Q, self.R)
 
     # -- filter --------------------------------------------------------------------------------
     def _scales(self, x0, u0):
@@ -133,6 +154,7 @@ class KalmanBucyFilter:
         if env is not None:
             env.reset()
         B, N = b.valid.shape
+        self.set_sample_time(b.dt)
         z = hold_last(b.meas, b.valid)
         u = hold_last(b.controls, b.valid)
         valid = b.valid.to(torch.float64).unsqueeze(-1)

@@ -62,6 +62,9 @@ class NetworkLoads:
         self.rot_ctrl = coefs.rotor_control_derivatives.T.contiguous()
         self.shr_rate = coefs.shroud_rate_derivatives.T.contiguous()
         self.u_ref = coefs.controls_ref
+        cyclic = torch.zeros(4, dtype=torch.float64)
+        cyclic[:2] = self.u_ref[:2]  # (dA, dB) of the reference controls
+        self.cyclic_ref = cyclic @ self.rot_ctrl  # their linearised loads, (6,)
 
     def __call__(self, ur, vr, wr, p, q, r, dA, dB, dC, dP):
         P, rp = self.params, self.params.rotor
@@ -69,9 +72,14 @@ class NetworkLoads:
         vt = rp.tip_speed
         gamma = f.V / vt
         rates = torch.stack(torch.broadcast_tensors(p, q, r), -1)
-        ctrl = torch.stack(torch.broadcast_tensors(dA, dB, dC, dP), -1) - self.u_ref
-        rot = torch.stack(to_body(*self.coefs.rotor(f.alpha, gamma).unbind(-1), f), -1)
-        rot = rot + (rates / rp.omega) @ self.rot_rate + ctrl @ self.rot_ctrl
+        ctrl = torch.stack(torch.broadcast_tensors(dA, dB, dC, dP), -1)
+        # The networks' output at the reference controls holds the reference cyclic's loads,
+        # which are fixed in body axes (the swash plate does not turn with the sideslip): take
+        # them out before rotating by beta_h and put the actual controls' loads back unrotated.
+        flow_part = self.coefs.rotor(f.alpha, gamma) - self.cyclic_ref
+        rot = torch.stack(to_body(*flow_part.unbind(-1), f), -1)
+        rot = rot + (rates / rp.omega) @ self.rot_rate + (ctrl - self.u_ref) @ self.rot_ctrl
+        rot = rot + self.cyclic_ref
         cx, cy, cz, cl, cm, cn = rot.unbind(-1)
         mu2 = (ur * ur + vr * vr) / (vt * vt)
         li = solve_inflow(cz, 0.0, mu2, wr / vt, rp.vrs_min_inflow, rp.newton_iterations)
@@ -107,6 +115,8 @@ def wind_jacobian(model: VehicleModel, x, u, w, create_graph: bool = False):
     with torch.enable_grad():
         w = w.detach().requires_grad_(True)
         g = model.specific_force(x, u, w)
-        rows = [torch.autograd.grad(g[..., i].sum(), w, retain_graph=True,
-                                    create_graph=create_graph)[0] for i in range(3)]
+        rows = [
+            torch.autograd.grad(g[..., i].sum(), w, retain_graph=True, create_graph=create_graph)[0]
+            for i in range(3)
+        ]
     return g, torch.stack(rows, -2)

@@ -65,13 +65,19 @@ def score_case(case: dict, log, estimates: dict) -> dict:
     t = log.t
     mask = window_mask(t, case["window_s"])
     truth = log.wind_true
-    out = {"window_s": list(case["window_s"]), "seed": case["seed"],
-           "truth": series_stats(truth[mask])}
+    out = {
+        "window_s": list(case["window_s"]),
+        "seed": case["seed"],
+        "truth": series_stats(truth[mask]),
+    }
     for name, est in estimates.items():
         w = est.wind
-        entry = {**series_stats(w[mask]), **error_stats(w[mask], truth[mask]),
-                 "wall_time_s": est.diagnostics["wall_time_s"],
-                 "diagnostics": est.diagnostics}
+        entry = {
+            **series_stats(w[mask]),
+            **error_stats(w[mask], truth[mask]),
+            "wall_time_s": est.diagnostics["wall_time_s"],
+            "diagnostics": est.diagnostics,
+        }
         if case.get("step_time_s") is not None:
             final = float(truth[-1, 2])
             band = float(case.get("settle_band_mps", 0.05))
@@ -96,8 +102,13 @@ def run_variant(cfg: dict, variant: dict, names, coefs, params, bar, out_dir: Pa
         log = flight.log
         estimates = {}
         for est_name in ESTIMATORS:
-            ec = est_cfgs[est_name] if est_name == "vt" else _ekf_config(
-                est_cfgs["ekf"], case, bool(cfg.get("ekf_turbulence_from_case", True)))
+            ec = (
+                est_cfgs[est_name]
+                if est_name == "vt"
+                else _ekf_config(
+                    est_cfgs["ekf"], case, bool(cfg.get("ekf_turbulence_from_case", True))
+                )
+            )
             estimator = build_estimator(ec, params, SensorNoise.from_config(cfg["sensors"]), coefs)
             (estimates[est_name],) = estimate(estimator, log)
         res = score_case(case, log, estimates)
@@ -109,10 +120,14 @@ def run_variant(cfg: dict, variant: dict, names, coefs, params, bar, out_dir: Pa
             speed = np.linalg.norm(log.state_true[:, :3], axis=1)
             extra = (("altitude [m]", -log.state_true[:, 11]), ("speed [m/s]", speed))
         suffix = "" if variant.get("primary") else f"_{variant['name']}"
-        wind_figure(log.t, log.wind_true, {k: e.wind for k, e in estimates.items()},
-                    out_dir / f"{name}{suffix}.png",
-                    title=f"{name} ({variant['name']} sensors): {case.get('description', '')}",
-                    extra_panels=extra)
+        wind_figure(
+            log.t,
+            log.wind_true,
+            {k: e.wind for k, e in estimates.items()},
+            out_dir / f"{name}{suffix}.png",
+            title=f"{name} ({variant['name']} sensors): {case.get('description', '')}",
+            extra_panels=extra,
+        )
         bar.update(1)
     return results
 
@@ -130,17 +145,24 @@ def evaluate(cfg, out_dir: Path) -> dict:
     params = VehicleParams.from_config(cfg["vehicle"])
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
     start = time.perf_counter()
-    out = {"seed": cfg.get("seed"), "coefficients": cfg.get("coefficients", "networks"),
-           "versions": versions(), "variants": {}}
+    out = {
+        "seed": cfg.get("seed"),
+        "coefficients": cfg.get("coefficients", "networks"),
+        "versions": versions(),
+        "variants": {},
+    }
     with tqdm(total=len(names) * len(variants), desc="evaluate", unit="case") as bar:
         for variant in variants:
             cases = run_variant(cfg, variant, names, coefs, params, bar, out_dir)
-            out["variants"][variant["name"]] = {"sensors": variant.get("sensors") or {},
-                                                "cases": cases}
+            out["variants"][variant["name"]] = {
+                "sensors": variant.get("sensors") or {},
+                "cases": cases,
+            }
     out["primary_variant"] = variants[0]["name"]
     out["cases"] = out["variants"][variants[0]["name"]]["cases"]
-    out["checks"] = {v: paper_checks(out["variants"][v]["cases"], cfg["paper"])
-                     for v in out["variants"]}
+    out["checks"] = {
+        v: paper_checks(out["variants"][v]["cases"], cfg["paper"]) for v in out["variants"]
+    }
     out["wall_time_s"] = time.perf_counter() - start
     write_json(out_dir / "results.json", out)
     write_report(out, cfg["paper"], out_dir / "report.md")

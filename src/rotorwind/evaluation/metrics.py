@@ -32,8 +32,7 @@ def error_stats(est: np.ndarray, truth: np.ndarray) -> dict:
     }
 
 
-def step_response(t: np.ndarray, est: np.ndarray, t_step: float, final: float,
-                  band: float) -> dict:
+def step_response(t: np.ndarray, est: np.ndarray, t_step: float, final: float, band: float) -> dict:
     """Overshoot beyond the final value (in the step's direction) and settling time.
 
     est: (N,) one component; final: the true value after the step; band: |est - final| within

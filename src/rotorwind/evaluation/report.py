@@ -6,8 +6,14 @@ from pathlib import Path
 
 from ..atomic import write_text
 
-ROWS = [("<u>", "mean", 0), ("<v>", "mean", 1), ("<w>", "mean", 2),
-        ("sigma_x", "std", 0), ("sigma_y", "std", 1), ("sigma_z", "std", 2)]
+ROWS = [
+    ("<u>", "mean", 0),
+    ("<v>", "mean", 1),
+    ("<w>", "mean", 2),
+    ("sigma_x", "std", 0),
+    ("sigma_y", "std", 1),
+    ("sigma_z", "std", 2),
+]
 
 
 def _f(v, nd=4):
@@ -17,40 +23,52 @@ def _f(v, nd=4):
 
 
 def paper_table(case: dict, paper: dict, title: str) -> list[str]:
-    lines = [f"### {title}", "",
-             "| parameter | nominal | VT (paper) | KF (paper) | VT (ours) | EKF (ours) | truth (realised) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        f"### {title}",
+        "",
+        "| parameter | nominal | VT (paper) | KF (paper) | VT (ours) | EKF (ours) | truth (realised) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for label, kind, i in ROWS:
         key = f"{kind}_mps"
         lines.append(
             f"| {label} | {_f(paper['nominal'][kind][i])} | {_f(paper['vt'][kind][i])} | "
             f"{_f(paper['ekf'][kind][i])} | {_f(case['vt'][key][i])} | {_f(case['ekf'][key][i])} | "
-            f"{_f(case['truth'][key][i])} |")
+            f"{_f(case['truth'][key][i])} |"
+        )
     return lines + [""]
 
 
 def checks_table(checks: list[dict]) -> list[str]:
     lines = ["| check | ours | paper's bar | met |", "|---|---|---|---|"]
     for c in checks:
-        lines.append(f"| {c['name']} | {_f(c['value'])} | {_f(c['bar'])} | "
-                     f"{'yes' if c['pass'] else '**no**'} |")
+        lines.append(
+            f"| {c['name']} | {_f(c['value'])} | {_f(c['bar'])} | "
+            f"{'yes' if c['pass'] else '**no**'} |"
+        )
     return lines + [""]
 
 
 def timing_table(cases: dict) -> list[str]:
-    lines = ["| case | flight [s] | simulate [s] | VT [s] | EKF [s] | EKF/VT | EKF refreshes |",
-             "|---|---|---|---|---|---|---|"]
+    lines = [
+        "| case | flight [s] | simulate [s] | VT [s] | EKF [s] | EKF/VT | EKF refreshes |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, c in cases.items():
         vt, ekf = c["vt"]["wall_time_s"], c["ekf"]["wall_time_s"]
-        lines.append(f"| {name} | {c['window_s'][1]:.0f} | {c['sim_wall_time_s']:.2f} | {vt:.3f} | "
-                     f"{ekf:.3f} | {ekf / vt:.1f} | {c['ekf']['diagnostics'].get('refreshes')} |")
+        lines.append(
+            f"| {name} | {c['window_s'][1]:.0f} | {c['sim_wall_time_s']:.2f} | {vt:.3f} | "
+            f"{ekf:.3f} | {ekf / vt:.1f} | {c['ekf']['diagnostics'].get('refreshes')} |"
+        )
     return lines + [""]
 
 
 def _bound_sentence(c: dict) -> str:
     b = c["bound"]["mean_wind_std_mps"]
-    return (f"With {c['bound']['accel_sigma_mps2']} m/s^2 accelerometer noise the Cramer-Rao bound "
-            f"on the window-mean wind is ({_f(b[0])}, {_f(b[1])}, {_f(b[2])}) m/s.")
+    return (
+        f"With {c['bound']['accel_sigma_mps2']} m/s^2 accelerometer noise the Cramer-Rao bound "
+        f"on the window-mean wind is ({_f(b[0])}, {_f(b[1])}, {_f(b[2])}) m/s."
+    )
 
 
 def case_paragraph(name: str, c: dict, checks: list[dict]) -> str:
@@ -58,16 +76,21 @@ def case_paragraph(name: str, c: dict, checks: list[dict]) -> str:
     met = [k["name"] for k in mine if k["pass"]]
     missed = [k for k in mine if not k["pass"]]
     vt, ekf = c["vt"], c["ekf"]
-    s = [f"**{name}.** Over t in {c['window_s']} s the VT's mean error is "
-         f"({', '.join(_f(v) for v in vt['mean_err_mps'])}) m/s and its rmse "
-         f"({', '.join(_f(v) for v in vt['rmse_mps'])}) m/s; the EKF's mean error is "
-         f"({', '.join(_f(v) for v in ekf['mean_err_mps'])}) m/s, rmse "
-         f"({', '.join(_f(v) for v in ekf['rmse_mps'])}) m/s.", _bound_sentence(c)]
+    s = [
+        f"**{name}.** Over t in {c['window_s']} s the VT's mean error is "
+        f"({', '.join(_f(v) for v in vt['mean_err_mps'])}) m/s and its rmse "
+        f"({', '.join(_f(v) for v in vt['rmse_mps'])}) m/s; the EKF's mean error is "
+        f"({', '.join(_f(v) for v in ekf['mean_err_mps'])}) m/s, rmse "
+        f"({', '.join(_f(v) for v in ekf['rmse_mps'])}) m/s.",
+        _bound_sentence(c),
+    ]
     if "w_overshoot_mps" in vt:
-        s.append(f"Step response of w_g: VT overshoot {_f(vt['w_overshoot_mps'])} m/s, settling "
-                 f"{_f(vt['w_settle_time_s'], 2)} s; EKF overshoot {_f(ekf['w_overshoot_mps'])} m/s, "
-                 f"settling {_f(ekf['w_settle_time_s'], 2)} s (the paper: VT overshoots, KF "
-                 "approaches monotonically).")
+        s.append(
+            f"Step response of w_g: VT overshoot {_f(vt['w_overshoot_mps'])} m/s, settling "
+            f"{_f(vt['w_settle_time_s'], 2)} s; EKF overshoot {_f(ekf['w_overshoot_mps'])} m/s, "
+            f"settling {_f(ekf['w_settle_time_s'], 2)} s (the paper: VT overshoots, KF "
+            "approaches monotonically)."
+        )
     if mine:
         s.append(f"{len(met)} of {len(mine)} of the paper's bars met.")
     for k in missed:
@@ -79,10 +102,14 @@ def write_report(results: dict, paper: dict, path: Path) -> Path:
     primary = results["primary_variant"]
     cases = results["cases"]
     checks = results["checks"][primary]
-    lines = ["# rotorwind evaluation: the paper's five cases", "",
-             f"Primary sensor variant: **{primary}**; coefficients: {results['coefficients']}; "
-             f"seed override: {results['seed']}; total wall time {results['wall_time_s']:.1f} s. "
-             "Every number below is read from results.json of this run.", ""]
+    lines = [
+        "# rotorwind evaluation: the paper's five cases",
+        "",
+        f"Primary sensor variant: **{primary}**; coefficients: {results['coefficients']}; "
+        f"seed override: {results['seed']}; total wall time {results['wall_time_s']:.1f} s. "
+        "Every number below is read from results.json of this run.",
+        "",
+    ]
     if "case2" in cases:
         lines += paper_table(cases["case2"], paper["table2"], "Table 2 (case 2)")
     if "case3" in cases:

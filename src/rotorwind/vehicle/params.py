@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -26,6 +27,13 @@ class RotorParams:
     hub_z_lower: float  # m
     vrs_min_inflow: float  # -
     newton_iterations: int
+
+    @functools.cached_property
+    def blade_constants(self):
+        """Span integrals of the blade-element model, computed once per parameter set."""
+        from .rotor import BladeConstants
+
+        return BladeConstants.of(self)
 
     @property
     def tip_speed(self) -> float:
@@ -68,7 +76,7 @@ class VehicleParams:
 
     def digest(self) -> str:
         """Stable hash of every parameter: checkpoints record the vehicle they were trained on."""
-        blob = json.dumps(asdict(self), sort_keys=True).encode()
+        blob = json.dumps(asdict(self), sort_keys=True).encode()  # fields only, no caches
         return hashlib.sha256(blob).hexdigest()[:16]
 
     @classmethod

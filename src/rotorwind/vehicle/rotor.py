@@ -124,7 +124,10 @@ def solve_inflow(c0, c1, mu2, muz, floor: float, iterations: int):
         return step(li)
     li = (abs(c0) / 2 + 1e-6) ** 0.5 * (1.0 if c0 >= 0 else -1.0) + max(muz, 0.0)
     for _ in range(iterations + 1):
-        li = step(li)
+        new = step(li)
+        if abs(new - li) <= 1e-15:  # converged to round-off: more steps change nothing
+            return new
+        li = new
     return li
 
 
@@ -138,7 +141,7 @@ def rotor_pitch(dA, dB, dC, dP, twist):
 def coaxial_loads(ur, vr, wr, p, q, r, dA, dB, dC, dP, rp: RotorParams, rho: float):
     """Body-axis force (X, Y, Z) [N] and moment (L, M, N) [N m] of both rotors, with the hub
     offsets, plus the induced velocity v_R = lambda_i Omega R [m/s] and the shaft power [W]."""
-    k = BladeConstants.of(rp)
+    k = rp.blade_constants
     vt = rp.tip_speed
     mux, muy, muz = ur / vt, vr / vt, wr / vt
     pb, qb = p / rp.omega, q / rp.omega

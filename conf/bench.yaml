@@ -1,0 +1,22 @@
+# python scripts/bench.py hydra.run.dir=DIR  (what `make bench` runs)
+defaults:
+  - vehicle: shrouded_fan
+  - controller: lqr
+  - sim: default
+  - sensors: paper
+  - case: case3           # a 50 s flight logged at 100 Hz
+  - estimator@vt: vt
+  - estimator@ekf: ekf
+  - _self_
+
+repeats: 3                # runs per figure; the median is reported
+batch_flights: 1000       # flights in the batched-VT figure (noise re-drawn per flight)
+train: false              # also time a from-scratch training of the twelve networks
+checkpoints: null
+coefficients: networks
+threads: 1                # torch threads (1 is fastest for these tiny ops; see README)
+verbose: false
+
+hydra:
+  run:
+    dir: runs/bench/${now:%Y-%m-%d_%H-%M-%S}

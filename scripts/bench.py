@@ -1,0 +1,23 @@
+"""Benchmark: python scripts/bench.py hydra.run.dir=DIR  (prints the figures, writes bench.json)"""
+
+import hydra
+
+from rotorwind.tasks.common import output_dir, report_errors, setup_torch
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="bench")
+@report_errors
+def main(cfg):
+    from rotorwind.evaluation.bench import bench
+
+    setup_torch(int(cfg.threads))
+    r = bench(cfg, output_dir())
+    print(
+        f"simulation {r['sim_s']:.3f} s | VT {r['vt_s']:.3f} s | EKF {r['ekf_s']:.3f} s | "
+        f"EKF/VT {r['ekf_over_vt']:.1f} | batched VT {r['vt_batch_flight_steps_per_s']:.0f} "
+        f"flight-steps/s ({r['vt_batch_flights']} flights)"
+    )
+
+
+if __name__ == "__main__":
+    main()
