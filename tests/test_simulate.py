@@ -129,11 +129,6 @@ def test_step_gust_moves_the_vehicle_and_it_climbs(gust_flight):
     assert np.all(r.aux["V"] < 31.0)
 
 
-@pytest.mark.xfail(
-    reason="simulate(): the RK4 stage k4 of the step ending at t0 reads the wind sample at t0, "
-    "which already contains the step gust (t >= t0): the state at t0 depends on the gust",
-    strict=True,
-)
 def test_state_at_the_gust_time_does_not_feel_the_gust(gust_flight):
     """Causality: a step that starts at t0 cannot change the state at t0 (the exact solution
     only depends on the wind over [0, t0))."""
@@ -155,6 +150,8 @@ class FixedControls:
 
     def __call__(self, x):
         return self.u
+
+    law = __call__
 
 
 def _end_state(model, controller_factory, wind, x0, dt, duration=2.0):
@@ -185,12 +182,6 @@ def test_rk4_is_fourth_order_on_a_smooth_gusty_flight(vehicle):
     assert ratio > 8
 
 
-@pytest.mark.xfail(
-    reason="simulate(): the LQR control is evaluated once per RK4 step and held (zero-order "
-    "hold at the integration step), so the closed-loop flight converges at first order in dt "
-    "(ratio ~1.9)",
-    strict=True,
-)
 def test_rk4_closed_loop_gusty_flight_is_fourth_order(vehicle):
     """The truth simulator under the LQR on the same smooth gust: 4th order expected."""
     model, trim, lqr = vehicle
@@ -214,12 +205,6 @@ def test_rk4_step_gust_flight_is_fourth_order(vehicle):
     assert ratio > 8
 
 
-@pytest.mark.xfail(
-    reason="sim.dt_s up to 0.02 s is accepted, but with the control held over each step the "
-    "fastest LQR pole (-126 1/s) makes the loop unstable for dt > 2/126 = 0.016 s",
-    raises=EnvelopeError,
-    strict=True,
-)
 def test_largest_accepted_step_keeps_still_air_flight_trimmed():
     """sim.dt_s = 0.02 (SimConfig's upper limit) in still air, 4 s."""
     cfg = config(duration=4.0, wind={}, sim={"dt_s": 0.02, "log_rate_hz": 50.0})
@@ -248,12 +233,6 @@ def test_attitude_limit_from_config_is_enforced():
         fly(Setup.from_config(cfg), progress=False)
 
 
-@pytest.mark.xfail(
-    reason="simulate(): the controller (and its gain refresh: linearise + CARE) runs before the "
-    "envelope check, so a diverged state raises scipy's ValueError, not EnvelopeError",
-    raises=ValueError,
-    strict=True,
-)
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_non_finite_state_is_an_envelope_error(vehicle):
     """A state that has blown up (u = inf) must be reported as leaving the envelope."""
@@ -334,12 +313,6 @@ def test_simulate_task_writes_log_figure_and_summary(tmp_path):
     assert (tmp_path / "flight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-@pytest.mark.xfail(
-    reason="conf/case/case1.yaml: window_s [0, 20] is not clipped to an overridden duration_s, "
-    "so case.duration_s=2.0 alone fails with ConfigError 'case.window_s[1]'",
-    raises=ConfigError,
-    strict=True,
-)
 def test_shortening_a_case_needs_only_its_duration(tmp_path):
     cfg = compose_cfg(["case=case1", "case.duration_s=2.0", "progress=false"])
     assert run(cfg, tmp_path)["sim_time_s"] == pytest.approx(2.0)
@@ -408,11 +381,6 @@ def test_script_flies_a_short_case(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    reason="case.duration_s=1 alone fails: the case's window_s [0, 20] is not clipped "
-    "(ConfigError 'case.window_s[1]', exit status 2)",
-    strict=True,
-)
 def test_script_flies_a_case_shortened_by_duration_only(tmp_path):
     proc, run_dir = _script(tmp_path, "case=case1", "case.duration_s=1", "progress=false")
     assert proc.returncode == 0, proc.stderr

@@ -5,6 +5,6 @@ duration_s: 50.0          # s; paper
 speed_mps: 30.0
 altitude_m: 100.0
 seed: 0
-window_s: [5.0, 50.0]     # s, max-error window: after the first 5 s (issue's definition)
+window_s: [5.0, null]     # s, max-error window (null: to the end): after the first 5 s (issue definition)
 wind:
   sinusoid: {period_s: 50.0, amplitude_mps: [2.0, 0.5, -1.0]}

@@ -202,6 +202,12 @@ class VariationalEstimator:
             solve = self._parallel if self.cfg.solver == "parallel" else self._sequential
             wind, rnorm, info = solve(b, x, u, z)
         wall = time.perf_counter() - start
+        if not np.isfinite(wind).all():
+            n = int(np.argmax(~np.isfinite(wind).all(-1).any(0)))
+            raise RotorwindError(
+                f"VT: non-finite wind estimate from t = {b.t[n]:.3f} s (the "
+                "log leaves the model's domain there)"
+            )
         if env is not None:
             env.warn_if_needed("VT")
         envelope = dict(env.outside) if env is not None else {}

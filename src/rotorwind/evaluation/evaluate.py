@@ -41,6 +41,8 @@ def case_config(name: str, seed, duration) -> dict:
     case = to_plain(OmegaConf.load(path))
     if seed is not None:
         case["seed"] = int(seed)
+    if case["window_s"][1] is None:
+        case["window_s"] = [case["window_s"][0], case["duration_s"]]
     if duration is not None:
         case["duration_s"] = float(duration)
         w0, w1 = case["window_s"]

@@ -24,7 +24,10 @@ class Case:
     def from_config(cls, cfg, prefix: str = "case.") -> Case:
         cfg = C.to_plain(cfg)
         duration = C.positive(cfg, "duration_s", prefix)
-        window = C.vector(cfg, "window_s", 2, prefix, lo=0.0, hi=duration)
+        raw = C.get(cfg, "window_s", prefix)
+        if isinstance(raw, list | tuple) and len(raw) == 2 and raw[1] is None:
+            raw = [raw[0], duration]  # null end: to the end of the flight
+        window = C.vector({"window_s": raw}, "window_s", 2, prefix, lo=0.0, hi=duration)
         if window[1] <= window[0]:
             raise ConfigError(prefix + "window_s", f"end must exceed start, got {list(window)}")
         step = cfg.get("step_time_s")

@@ -83,11 +83,15 @@ class StabilityAugmentation:
     def open_loop_eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.A)
 
+    def law(self, x) -> tuple:
+        """u = u_ref - Gamma (x - x_ref) with the current Gamma (no rescheduling)."""
+        return tuple((self.u_ref - self.gain @ (np.asarray(x[:N_REG]) - self.x_ref)).tolist())
+
     def __call__(self, x) -> tuple:
-        """Controls for state x (12 components); refreshes Gamma when x drifted too far."""
+        """Controls for state x (12 components); refreshes Gamma first when x drifted too far
+        from the last design point."""
         xr = np.asarray(x[:N_REG])
-        u = self.u_ref - self.gain @ (xr - self.x_ref)
         if np.max(np.abs(xr - self.x_lin) / self.scale) > self.cfg.threshold:
-            self._design(x, tuple(u))
             u = self.u_ref - self.gain @ (xr - self.x_ref)
-        return tuple(u.tolist())
+            self._design(x, tuple(u))
+        return self.law(x)

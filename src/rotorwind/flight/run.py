@@ -20,7 +20,7 @@ from .log import FlightLog
 from .lqr import LQRConfig, StabilityAugmentation
 from .sensors import SensorNoise
 from .simulate import SimConfig, SimResult, simulate
-from .wind import build_wind
+from .wind import CompositeWind, DrydenTurbulence, build_wind
 
 
 @dataclass
@@ -67,6 +67,21 @@ def initial_wind(case: Case) -> tuple:
     return tuple(float(v) for v in w[0])
 
 
+def left_limit_correction(wind, n_steps: int, dt: float) -> np.ndarray:
+    """(n_steps, 3): deterministic wind just before each step end minus at the step end.
+
+    Nonzero only at a discontinuity (a step gust at t0): the RK4 stage that ends a step at t0
+    must see the wind before the gust, or the state at t0 already feels it.  Turbulence is
+    continuous, so only the deterministic parts are evaluated at the left limit.
+    """
+    steady = [p for p in wind.parts if not isinstance(p, DrydenTurbulence)]
+    ends = np.arange(1, n_steps + 1) * dt
+    if not steady:
+        return np.zeros((n_steps, 3))
+    part = CompositeWind(tuple(steady))
+    return part.sample(np.nextafter(ends, -np.inf), None) - part.sample(ends, None)
+
+
 @dataclass
 class Flight:
     log: FlightLog
@@ -87,6 +102,7 @@ def fly(setup: Setup, progress: bool = True) -> Flight:
     wind = build_wind(case.wind, case.speed, case.altitude)
     n_steps = round(case.duration / sim.dt)
     wind_half = wind.sample(np.arange(2 * n_steps + 1) * (sim.dt / 2), wind_rng)
+    wind_left = wind_half[2::2] + left_limit_correction(wind, n_steps, sim.dt)
     with tqdm(
         total=n_steps,
         desc=f"simulate {case.name}",
@@ -103,6 +119,7 @@ def fly(setup: Setup, progress: bool = True) -> Flight:
             n_steps,
             sim,
             progress=lambda n: bar.update(n - bar.n) if n % 500 == 0 else None,
+            wind_left=wind_left,
         )
     state_meas, accel_meas = setup.sensors.measure(result.state, result.accel, sensor_rng)
     meta = {

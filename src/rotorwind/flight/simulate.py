@@ -62,6 +62,20 @@ def _axpy(x, k, h):
     return tuple(a + h * b for a, b in zip(x, k, strict=True))
 
 
+def _check_finite(t, x, cfg: SimConfig):
+    """Before the controller runs: a blown-up state must be an EnvelopeError, not a failure of
+    the gain refresh deep inside scipy."""
+    if not all(math.isfinite(v) for v in x):
+        _leave(t, x, "non-finite state")
+    if abs(x[3]) > cfg.max_attitude or abs(x[4]) > cfg.max_attitude:
+        _leave(t, x, f"attitude beyond +-{math.degrees(cfg.max_attitude):.0f} deg")
+
+
+def _leave(t, x, reason):
+    state = ", ".join(f"{n}={v:.4g}" for n, v in zip(STATE_NAMES, x, strict=True))
+    raise EnvelopeError(f"flight left the envelope at t = {t:.3f} s: {reason}; state: {state}")
+
+
 def _check_envelope(t, x, airspeed, cfg: SimConfig):
     reason = None
     if not all(math.isfinite(v) for v in x):
@@ -71,8 +85,7 @@ def _check_envelope(t, x, airspeed, cfg: SimConfig):
     elif not cfg.airspeed_range[0] <= airspeed <= cfg.airspeed_range[1]:
         reason = f"airspeed {airspeed:.2f} m/s outside {list(cfg.airspeed_range)} m/s"
     if reason:
-        state = ", ".join(f"{n}={v:.4g}" for n, v in zip(STATE_NAMES, x, strict=True))
-        raise EnvelopeError(f"flight left the envelope at t = {t:.3f} s: {reason}; state: {state}")
+        _leave(t, x, reason)
 
 
 def simulate(
@@ -83,20 +96,28 @@ def simulate(
     n_steps: int,
     cfg: SimConfig,
     progress=None,
+    wind_left=None,
 ) -> SimResult:
-    """Integrate n_steps of RK4 with controls held over each step (zero-order hold).
+    """Integrate n_steps of RK4 of the closed loop x' = f(x, u_ref - Gamma dx, w) (Eq. 17).
 
-    wind_half: (2 n_steps + 1, 3) NED wind sampled every dt/2, so the RK4 stages at t, t + dt/2
-    and t + dt read exact samples.  Logs every `cfg.log_every` steps, including t = 0.
+    The control law is part of the right-hand side, evaluated at every RK4 stage, so the
+    closed loop is integrated to 4th order; Gamma's rescheduling is decided at step starts.
+    wind_half: (2 n_steps + 1, 3) NED wind every dt/2 (the stages at t, t + dt/2, t + dt).
+    wind_left: optional (n_steps, 3) wind at the left limit of each step's end, for the last
+    stage, so a step gust at t0 is not felt by the state at t0 (defaults to wind_half[2::2]).
+    Logs every `cfg.log_every` steps, including t = 0.
     """
     start = time.perf_counter()
     dt, every = cfg.dt, cfg.log_every
     wind = [tuple(w) for w in np.asarray(wind_half, dtype=float).tolist()]
+    ends = wind[2::2] if wind_left is None else [tuple(w) for w in np.asarray(wind_left).tolist()]
     x = tuple(float(v) for v in x0)
+    law = sas.law
     rows, aux_rows = [], []
     for n in range(n_steps + 1):
         t = n * dt
-        u = sas(x)
+        _check_finite(t, x, cfg)
+        u = sas(x)  # may reschedule Gamma
         k1, acc, aux = model.evaluate(x, u, wind[2 * n])
         _check_envelope(t, x, aux["V"], cfg)
         if n % every == 0:
@@ -109,9 +130,12 @@ def simulate(
         if n == n_steps:
             break
         wm = wind[2 * n + 1]
-        k2 = model.rhs(_axpy(x, k1, dt / 2), u, wm)
-        k3 = model.rhs(_axpy(x, k2, dt / 2), u, wm)
-        k4 = model.rhs(_axpy(x, k3, dt), u, wind[2 * n + 2])
+        x2 = _axpy(x, k1, dt / 2)
+        k2 = model.rhs(x2, law(x2), wm)
+        x3 = _axpy(x, k2, dt / 2)
+        k3 = model.rhs(x3, law(x3), wm)
+        x4 = _axpy(x, k3, dt)
+        k4 = model.rhs(x4, law(x4), ends[n])
         x = tuple(
             a + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
             for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)
