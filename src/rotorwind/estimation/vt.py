@@ -154,7 +154,7 @@ class VariationalEstimator:
             xs, us, zs, ok = x[:, n0:n1], u[:, n0:n1], z[:, n0:n1], valid[:, n0:n1, None]
             w_bar = np.repeat(w[:, None], n1 - n0, axis=1)  # guess: hold the last estimate
             M = None
-            for sweep in range(self.cfg.max_sweeps):
+            for _ in range(self.cfg.max_sweeps):
                 G, M_new, r = self._gradient(xs, us, zs, torch.from_numpy(w_bar), M is None)
                 if M is None:
                     M = M_new.numpy()

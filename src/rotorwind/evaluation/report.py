@@ -26,7 +26,8 @@ def paper_table(case: dict, paper: dict, title: str) -> list[str]:
     lines = [
         f"### {title}",
         "",
-        "| parameter | nominal | VT (paper) | KF (paper) | VT (ours) | EKF (ours) | truth (realised) |",
+        "| parameter | nominal | VT (paper) | KF (paper) | VT (ours) | EKF (ours) "
+        "| truth (realised) |",
         "|---|---|---|---|---|---|---|",
     ]
     for label, kind, i in ROWS:
