@@ -8,6 +8,7 @@ defaults:
   - estimator@forms.literal: vt_literal
   - estimator@forms.leaky: vt_leaky
   - estimator@forms.algebraic: vt_algebraic
+  - estimator@forms.gauss_newton: vt_gauss_newton
   - _self_
 
 noise_free: true          # also fly case 1 with noise-free sensors (the paper's apparent setting)

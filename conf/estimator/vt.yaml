@@ -4,10 +4,12 @@ name: vt
 a_max_mps2: 1.0           # m/s^2, maximum wind acceleration; paper
 accel_sigma_mps2: ${sensors.accel_sigma_mps2}  # m/s^2, R = sigma^2 I; paper (from the sensor config)
 costate: leaky            # literal | leaky | algebraic (MODELING.md s.9); chosen by measurement
-leak_time_s: 0.1          # s, leak time constant of the leaky co-state; assumed, tuned on case 1
+leak_time_s: 0.2          # s, leak time constant of the leaky co-state; assumed, chosen on the case-1 step (docs/estimators.md)
 algebraic_gain: 0.01      # lam = gain * G for the algebraic form; assumed
 solver: parallel          # parallel (Newton waveform relaxation, same result) | sequential
 window_samples: 100       # samples per parallel-solver window; assumed (speed only)
 tol_mps: 1.0e-11          # m/s, parallel-solver convergence; assumed (speed only)
 max_sweeps: 30            # parallel-solver sweeps per window before giving up; assumed
 use_true_state: ${sensors.vt_uses_true_state}  # paper: all states observable exactly for the VT
+metric: gauss_newton      # gradient (paper: lam' = J^T R^-1 r) | gauss_newton (lam' = kappa K^-1 J^T R^-1 r, beyond the paper); chosen on the case-1 step
+gauss_newton_gain: 20.0   # kappa of the gauss_newton metric [1/(m s)]; assumed, chosen on the case-1 step

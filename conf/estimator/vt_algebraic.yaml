@@ -1,5 +1,6 @@
-# The VT with the algebraic co-state (for the form comparison of docs/vt_forms.md).
+# The paper's VT: the algebraic co-state with the plain gradient metric (form comparison, docs/estimators.md).
 defaults:
   - vt
   - _self_
 costate: algebraic
+metric: gradient

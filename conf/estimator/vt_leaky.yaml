@@ -1,5 +1,7 @@
-# The VT with the leaky co-state (for the form comparison of docs/vt_forms.md).
+# The paper's VT: the leaky co-state with the plain gradient metric (form comparison, docs/estimators.md).
 defaults:
   - vt
   - _self_
 costate: leaky
+metric: gradient
+leak_time_s: 0.1

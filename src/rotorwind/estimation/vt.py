@@ -41,6 +41,7 @@ from ..errors import ConfigError, RotorwindError
 from .base import Batch, WindEstimate, hold_last
 
 COSTATES = ("literal", "leaky", "algebraic")
+METRICS = ("gradient", "gauss_newton")
 SOLVERS = ("sequential", "parallel")
 
 
@@ -56,6 +57,8 @@ class VTConfig:
     tol: float = 1e-11  # m/s, sweep convergence on w
     max_sweeps: int = 30
     use_true_state: bool = True  # paper: all states observable exactly for the VT
+    metric: str = "gradient"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
+    gauss_newton_gain: float = 80.0  # 1/(m s^2)..., kappa in lam' = kappa K^-1 G; assumed
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
@@ -66,7 +69,13 @@ class VTConfig:
         solver = str(C.get(cfg, "solver", prefix))
         if solver not in SOLVERS:
             raise ConfigError(prefix + "solver", f"unknown solver {solver!r}; one of {SOLVERS}")
+        metric = str(cfg.get("metric", "gradient"))
+        if metric not in METRICS:
+            raise ConfigError(prefix + "metric", f"unknown metric {metric!r}; one of {METRICS}")
         return cls(
+            metric=metric,
+            gauss_newton_gain=C.positive(cfg, "gauss_newton_gain", prefix)
+            if "gauss_newton_gain" in cfg else 80.0,
             a_max=C.positive(cfg, "a_max_mps2", prefix),
             accel_sigma=C.positive(cfg, "accel_sigma_mps2", prefix),
             costate=costate,
@@ -122,6 +131,23 @@ class VariationalEstimator:
             M = -self.r_inv * J.transpose(-1, -2) @ J
         return G.detach(), M, resid
 
+    def _forcing(self, x, u, z, w, need_jacobian: bool):
+        """The co-state's forcing F and its linearisation dF/dw (None unless asked).
+
+        gradient:     F = G = J^T R^-1 r (one VJP), dF/dw ~ M = -J^T R^-1 J;
+        gauss_newton: F = kappa K^-1 G with K = J^T R^-1 J, i.e. kappa times the wind error
+                      that explains the residual, dF/dw ~ -kappa I.  Every direction of the wind
+                      then converges at one rate; the gradient form moves each direction at a
+                      speed proportional to its information, which couples u_g into a w_g step.
+        """
+        gn = self.cfg.metric == "gauss_newton"
+        G, M, r = self._gradient(x, u, z, w, need_jacobian or gn)
+        if not gn:
+            return G.numpy(), None if M is None else M.numpy(), r
+        F = self.cfg.gauss_newton_gain * torch.linalg.solve(-M, G.unsqueeze(-1)).squeeze(-1)
+        dF = -self.cfg.gauss_newton_gain * torch.eye(3, dtype=F.dtype).expand(M.shape)
+        return F.numpy(), dF.numpy(), r
+
     # -- solvers -------------------------------------------------------------------------------
     def _sequential(self, b: Batch, x, u, z):
         B, N = b.valid.shape
@@ -133,10 +159,10 @@ class VariationalEstimator:
         valid = b.valid.numpy()
         for n in range(N):
             out[:, n] = w
-            G, _, r = self._gradient(x[:, n], u[:, n], z[:, n], torch.from_numpy(w), False)
+            G, _, r = self._forcing(x[:, n], u[:, n], z[:, n], torch.from_numpy(w), False)
             rnorm[:, n] = r.norm(dim=-1).numpy()
             ok = valid[:, n : n + 1]
-            lam_new = rho * lam + beta * G.numpy()
+            lam_new = rho * lam + beta * G
             lam = np.where(ok, lam_new, lam)
             w = np.where(ok, w + b.dt * _accel_dir(lam, self.cfg.a_max), w)
         return out, rnorm, {"sweeps": N}
@@ -155,10 +181,9 @@ class VariationalEstimator:
             w_bar = np.repeat(w[:, None], n1 - n0, axis=1)  # guess: hold the last estimate
             M = None
             for _ in range(self.cfg.max_sweeps):
-                G, M_new, r = self._gradient(xs, us, zs, torch.from_numpy(w_bar), M is None)
-                if M is None:
-                    M = M_new.numpy()
-                G = G.numpy()
+                G, M_new, r = self._forcing(xs, us, zs, torch.from_numpy(w_bar), M is None)
+                if M is None or self.cfg.metric == "gauss_newton":
+                    M = M_new
                 traj, lam_end, w_end = self._recursion(
                     G, M, w_bar, ok, lam, w, rho, beta, dt, a_max
                 )

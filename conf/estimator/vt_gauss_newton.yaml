@@ -1,0 +1,5 @@
+# The default VT (leaky co-state, Gauss-Newton metric), named for the form comparison.
+defaults:
+  - vt
+  - _self_
+metric: gauss_newton
