@@ -158,11 +158,14 @@ def test_steady_wind_recovered_within_2_percent(kind, exact_model, steady_log):
     assert np.all(np.abs(mean - np.array(WIND)) <= 0.02 * np.abs(WIND)), mean
 
 
-def test_vt_parallel_equals_sequential(model, noisy_short):
-    batch = stack_logs(noisy_short, "state_true", "accel")
-    par = VariationalEstimator(model, VTConfig(window=37)).estimate_batch(batch)[0]
-    seq = VariationalEstimator(model, VTConfig(solver="sequential")).estimate_batch(batch)[0]
-    assert np.abs(par.wind - seq.wind).max() < 1e-9
+@pytest.mark.parametrize("metric", ["gradient", "gauss_newton"])
+@pytest.mark.parametrize("costate", ["literal", "leaky", "algebraic"])
+def test_vt_parallel_equals_sequential(model, noisy_short, metric, costate):
+    batch = stack_logs(noisy_short.slice(0, 1.0), "state_true", "accel")
+    kw = {"metric": metric, "costate": costate}
+    par = VariationalEstimator(model, VTConfig(window=37, **kw)).estimate_batch(batch)[0]
+    seq = VariationalEstimator(model, VTConfig(solver="sequential", **kw)).estimate_batch(batch)
+    assert np.abs(par.wind - seq[0].wind).max() < 1e-9
 
 
 @pytest.mark.parametrize("kind", ["vt", "ekf"])

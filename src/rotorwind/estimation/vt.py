@@ -50,15 +50,15 @@ class VTConfig:
     a_max: float = 1.0  # m/s^2, paper
     accel_sigma: float = 0.05  # m/s^2, paper; R = sigma^2 I
     costate: str = "leaky"
-    leak_time: float = 0.3  # s, leaky co-state time constant
+    leak_time: float = 0.2  # s, leaky co-state time constant
     algebraic_gain: float = 0.01  # (m s)/(m/s^2)..., lam = c G for the algebraic form
     solver: str = "parallel"
     window: int = 100  # samples per Newton window (parallel solver)
     tol: float = 1e-11  # m/s, sweep convergence on w
     max_sweeps: int = 30
     use_true_state: bool = True  # paper: all states observable exactly for the VT
-    metric: str = "gradient"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
-    gauss_newton_gain: float = 80.0  # 1/(m s^2)..., kappa in lam' = kappa K^-1 G; assumed
+    metric: str = "gauss_newton"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
+    gauss_newton_gain: float = 20.0  # 1/(m s), kappa in lam' = kappa K^-1 G; assumed
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
@@ -75,7 +75,7 @@ class VTConfig:
         return cls(
             metric=metric,
             gauss_newton_gain=C.positive(cfg, "gauss_newton_gain", prefix)
-            if "gauss_newton_gain" in cfg else 80.0,
+            if "gauss_newton_gain" in cfg else cls.gauss_newton_gain,
             a_max=C.positive(cfg, "a_max_mps2", prefix),
             accel_sigma=C.positive(cfg, "accel_sigma_mps2", prefix),
             costate=costate,
