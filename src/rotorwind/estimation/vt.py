@@ -75,7 +75,8 @@ class VTConfig:
         return cls(
             metric=metric,
             gauss_newton_gain=C.positive(cfg, "gauss_newton_gain", prefix)
-            if "gauss_newton_gain" in cfg else cls.gauss_newton_gain,
+            if "gauss_newton_gain" in cfg
+            else cls.gauss_newton_gain,
             a_max=C.positive(cfg, "a_max_mps2", prefix),
             accel_sigma=C.positive(cfg, "accel_sigma_mps2", prefix),
             costate=costate,
