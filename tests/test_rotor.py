@@ -393,11 +393,6 @@ def test_inflow_vortex_ring_state_is_clipped(c1):
         assert abs(unclipped) > 1e-5
 
 
-@pytest.mark.xfail(
-    reason="solve_inflow: with c1 = 0 (the network model's call) Newton 2-cycles across the "
-    "kink of the vortex-ring floor in steep descent and returns a non-root",
-    strict=True,
-)
 @pytest.mark.parametrize(
     "c0, mu, muz",
     [

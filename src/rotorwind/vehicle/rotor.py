@@ -105,22 +105,30 @@ def solve_inflow(c0, c1, mu2, muz, floor: float, iterations: int):
     """
     o = ops(c0, mu2, muz)
 
-    def step(li):
+    def residual(li):
         lam = li - muz
         d_raw = o.sqrt(mu2 + lam * lam)
         d = o.clamp_min(d_raw, floor)
-        active = (d_raw > floor) if o.is_tensor else float(d_raw > floor)
-        F = 2 * li * d + c1 * li - c0
-        dF = 2 * d + 2 * li * lam / d * active + c1
-        return li - F / dF
+        return 2 * li * d + c1 * li - c0, d, d_raw, lam
 
-    # Start above the solution (hover-like inflow), from where Newton converges monotonically.
+    def step(li):
+        F, d, d_raw, lam = residual(li)
+        active = (d_raw > floor) if o.is_tensor else float(d_raw > floor)
+        return li - F / (2 * d + 2 * li * lam / d * active + c1)
+
+    # F(0) = -c0 and F(h) has the sign of c0 at h = c0 / (2 floor + c1), so [0, h] (or [h, 0])
+    # brackets a root: the fallback when Newton cycles across the floor's kink in steep descent.
     if o.is_tensor:
         with torch.no_grad():
-            li = torch.sqrt(torch.abs(c0.detach()) / 2 + 1e-6) * torch.sign(c0.detach() + 1e-12)
-            li = li + torch.clamp(muz.detach() if isinstance(muz, torch.Tensor) else muz, min=0)
+            c0d = c0.detach()
+            muzd = muz.detach() if isinstance(muz, torch.Tensor) else muz
+            li = torch.sqrt(torch.abs(c0d) / 2 + 1e-6) * torch.sign(c0d + 1e-12)
+            li = li + torch.clamp(torch.as_tensor(muzd, dtype=c0d.dtype), min=0)
             for _ in range(iterations):
                 li = step(li)
+            bad = residual(li)[0].abs() > _INFLOW_TOL * (1 + c0d.abs())
+            if bool(bad.any()):
+                li = torch.where(bad, _bisect(residual, c0d / (2 * floor + c1), torch), li)
         return step(li)
     li = (abs(c0) / 2 + 1e-6) ** 0.5 * (1.0 if c0 >= 0 else -1.0) + max(muz, 0.0)
     for _ in range(iterations + 1):
@@ -128,7 +136,29 @@ def solve_inflow(c0, c1, mu2, muz, floor: float, iterations: int):
         if abs(new - li) <= 1e-15:  # converged to round-off: more steps change nothing
             return new
         li = new
+    if abs(residual(li)[0]) > _INFLOW_TOL * (1 + abs(c0)):
+        li = step(_bisect(residual, c0 / (2 * floor + c1), None))
     return li
+
+
+_INFLOW_TOL = 1e-13
+
+
+def _bisect(residual, h, xp, iterations: int = 80):
+    """Root of residual on the bracket between 0 and h (floats or tensors); 80 halvings reach
+    round-off for |h| < 10."""
+    if xp is None:
+        lo, hi = min(0.0, h), max(0.0, h)
+    else:
+        lo, hi = xp.minimum(h, xp.zeros_like(h)), xp.maximum(h, xp.zeros_like(h))
+    for _ in range(iterations):
+        mid = (lo + hi) / 2
+        neg = residual(mid)[0] < 0
+        if xp is None:
+            lo, hi = (mid, hi) if neg else (lo, mid)
+        else:
+            lo, hi = xp.where(neg, mid, lo), xp.where(neg, hi, mid)
+    return (lo + hi) / 2
 
 
 def rotor_pitch(dA, dB, dC, dP, twist):
