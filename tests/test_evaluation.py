@@ -1,0 +1,100 @@
+"""Evaluation: metrics on hand-made series, the report built from results.json, and the
+evaluation, aggregation and dropout tasks end to end on shortened flights."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from rotorwind.evaluation.aggregate import aggregate, interval
+from rotorwind.evaluation.evaluate import evaluate
+from rotorwind.evaluation.metrics import error_stats, step_response, window_mask
+from rotorwind.evaluation.report import write_report
+from rotorwind.paths import CONF_DIR
+
+
+def test_error_stats_known_answers():
+    truth = np.array([[1.0, 0.0, -2.0], [1.0, 0.0, 2.0], [1.0, 0.0, -2.0], [1.0, 0.0, 2.0]])
+    est = truth + np.array([[0.1, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.1, 0.3, 0.0], [-0.1, -0.3, 0.4]])
+    s = error_stats(est, truth)
+    assert s["rmse_mps"] == pytest.approx([0.1, np.sqrt(0.09 / 2), 0.2])
+    assert s["max_abs_err_mps"] == pytest.approx([0.1, 0.3, 0.4])
+    assert s["mean_err_mps"] == pytest.approx([0.0, 0.0, 0.1])
+    assert s["max_err_pct_of_peak"][0] == pytest.approx(10.0)
+    assert s["max_err_pct_of_peak"][1] is None  # zero truth: no peak to relate to
+    assert s["max_err_pct_of_peak"][2] == pytest.approx(20.0)
+
+
+def test_step_response_overshoot_and_settling():
+    t = np.arange(0, 10, 0.01)
+    est = np.where(t < 2, 0.0, -1.0 - 0.2 * np.exp(-(t - 3) ** 2) * (t > 2))
+    est = np.where((t >= 2) & (t < 3), -(t - 2) * 1.2, est)
+    r = step_response(t, est, 2.0, -1.0, 0.05)
+    assert r["w_overshoot_mps"] == pytest.approx(0.2, abs=1e-3)
+    # |est + 1| <= 0.05 once 0.2 exp(-(t-3)^2) <= 0.05, i.e. t - 3 >= sqrt(ln 4)
+    assert r["w_settle_time_s"] == pytest.approx(1.0 + np.sqrt(np.log(4.0)), abs=0.02)
+    never = step_response(t, np.zeros_like(t), 2.0, -1.0, 0.05)
+    assert never["w_settle_time_s"] is None and never["w_overshoot_mps"] == 0.0
+
+
+def test_window_mask_rejects_empty_window():
+    t = np.linspace(0, 1, 11)
+    assert window_mask(t, (0.2, 0.5)).sum() == 4
+    with pytest.raises(ValueError, match="holds no sample"):
+        window_mask(t, (2.0, 3.0))
+
+
+def test_interval_matches_student_t():
+    iv = interval([1.0, 2.0, 3.0, 4.0], 0.95)
+    assert iv["mean"] == pytest.approx(2.5)
+    assert iv["half_width"] == pytest.approx(3.182446305 * np.std([1, 2, 3, 4], ddof=1) / 2)
+
+
+def _cfg(overrides):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        return compose("evaluate", overrides=overrides)
+
+
+@pytest.mark.slow
+def test_evaluate_end_to_end_shortened(tmp_path):
+    cfg = _cfg(["cases=[case1,case3]", "duration_s=3.0", "coefficients=analytic"])
+    res = evaluate(cfg, tmp_path)
+    saved = json.loads((tmp_path / "results.json").read_text())
+    for name in ("case1", "case3"):
+        assert (tmp_path / f"{name}.png").exists()
+        c = saved["cases"][name]
+        for est in ("vt", "ekf"):
+            for key in ("mean_mps", "std_mps", "rmse_mps", "max_abs_err_mps"):
+                assert len(c[est][key]) == 3 and np.isfinite(c[est][key]).all()
+            assert c[est]["wall_time_s"] > 0
+        assert len(c["truth"]["mean_mps"]) == 3 and c["window_s"][1] == 3.0
+    assert "w_overshoot_mps" in saved["cases"]["case1"]["vt"]
+    report = (tmp_path / "report.md").read_text()
+    assert "Timing" in report and "case3" in report
+    # the report is built from results.json: change a number there and the report follows
+    res["cases"]["case3"]["vt"]["mean_err_mps"][0] = 123.456
+    write_report(res, cfg.paper, tmp_path / "report2.md")
+    assert "123.4560" in (tmp_path / "report2.md").read_text()
+
+
+def test_unknown_case_fails_before_running(tmp_path):
+    from rotorwind.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown case 'case9'"):
+        evaluate(_cfg(["cases=[case9]", "coefficients=analytic"]), tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_aggregate_of_hand_made_results():
+    def result(err):
+        entry = {"mean_err_mps": [err, 0.0, -err], "rmse_mps": [1, 1, 1],
+                 "max_abs_err_mps": [2, 2, 2], "std_mps": [0.1, 0.1, 0.1], "wall_time_s": 1.0}
+        return {"seed": 0, "cases": {"case3": {"vt": entry, "ekf": entry}}}
+
+    agg = aggregate([result(0.01), result(0.03)], 0.95)
+    iv = agg["cases"]["case3"]["vt"]["mean_err_mps"]["ug"]
+    assert iv["mean"] == pytest.approx(0.02) and iv["n"] == 2
+    assert iv["half_width"] == pytest.approx(12.7062047 * np.std([0.01, 0.03], ddof=1) / np.sqrt(2))
