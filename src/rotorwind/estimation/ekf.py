@@ -18,6 +18,19 @@ the log rate; measurements at the half step are linearly interpolated, controls 
 R is the measurement-noise intensity of the continuous filter: sigma^2 dt for samples of
 variance sigma^2 every dt (configurable, `measurement_intensity`).  A sample
 with a non-finite measurement contributes no innovation: the filter predicts through the gap.
+
+Two solvers give the same discrete solution (the RK4 recursion and its refreshes):
+- ``sequential``: the recursion sample by sample, four model calls per sample;
+- ``parallel`` (default): Newton waveform relaxation on a window sliding along the flight.  A
+  sweep evaluates f_NN at every RK4 stage point of the window in one batched call (at the
+  previous sweep's trajectory), finds the refreshes that trajectory triggers and their gains,
+  and then solves the RK4 recursion with f linearised about the stored stage points, using the
+  A, H of the segment's refresh as Jacobian.  With the innovation term linear already, each
+  step of that recursion is affine, d_n+1 = Phi_n d_n + c_n, in the 15-state, so the only
+  sequential work is a chain of 15 x 15 mat-vecs.  The leading samples whose trajectory no
+  longer changes (< `tol`) and whose refreshes are settled are committed, the window slides on.
+  At convergence the stage points are the stored ones, so the result is the sequential RK4
+  solution (to `tol`) with the same refreshes; the linearisation only sets the sweep count.
 """
 
 from __future__ import annotations
@@ -28,6 +41,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy.linalg import solve_continuous_are
 
 from .. import config as C
@@ -38,6 +52,7 @@ from .base import Batch, WindEstimate, hold_last
 WIND_MODELS = ("random_walk", "gauss_markov")
 JACOBIANS = ("autograd", "central_difference")
 INTENSITIES = ("sigma2_dt", "sigma2")
+SOLVERS = ("sequential", "parallel")
 
 
 @dataclass(frozen=True)
@@ -52,6 +67,10 @@ class EKFConfig:
     rate_ref_factor: float = 0.01  # rate reference = factor * V_f / D (as the LQR)
     jacobian: str = "autograd"
     measurement_intensity: str = "sigma2_dt"
+    solver: str = "parallel"
+    window: int = 200  # samples in the sliding window of the parallel solver
+    tol: float = 1e-11  # sweep convergence: state change / max(1, |state|), parallel solver
+    max_sweeps: int = 50  # sweeps without a committed sample before the parallel solver gives up
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> EKFConfig:
@@ -67,6 +86,9 @@ class EKFConfig:
         jac = str(C.get(cfg, "jacobian", prefix))
         if jac not in JACOBIANS:
             raise ConfigError(prefix + "jacobian", f"unknown {jac!r}; one of {JACOBIANS}")
+        solver = str(C.get(cfg, "solver", prefix))
+        if solver not in SOLVERS:
+            raise ConfigError(prefix + "solver", f"unknown solver {solver!r}; one of {SOLVERS}")
         return cls(
             state_sigma=tuple(float(s) for s in state_sigma),
             turbulence_sigma=C.vector(cfg, "turbulence_sigma_mps", 3, prefix, lo=0.0),
@@ -80,6 +102,10 @@ class EKFConfig:
             rate_ref_factor=C.positive(cfg, "rate_ref_factor", prefix),
             jacobian=jac,
             measurement_intensity=intensity,
+            solver=solver,
+            window=int(C.number(cfg, "window_samples", prefix, lo=1)),
+            tol=C.positive(cfg, "tol", prefix),
+            max_sweeps=int(C.number(cfg, "max_sweeps", prefix, lo=1)),
         )
 
 
@@ -130,16 +156,46 @@ class KalmanBucyFilter:
         J = ((f[:15] - f[15:]) / (2 * h[:, None])).T.numpy()
         return J[:, :12], J[:, 12:]
 
+    def _jacobians_many(self, x, u, w):
+        """A (E,12,12), H (E,12,3) at E points (x (E,12), u (E,4), w (E,3)) in one model call:
+        `_jacobians` with the points along a leading axis (each point's outputs depend on its
+        own inputs only, so one backward pass with identity cotangents gives every row)."""
+        E = x.shape[0]
+        if self.cfg.jacobian == "autograd":
+            with torch.enable_grad():
+                reps = [v.detach()[:, None].expand(E, 12, v.shape[-1]).clone() for v in (x, u, w)]
+                reps[0].requires_grad_(True)
+                reps[2].requires_grad_(True)
+                y = self.model.rhs(*reps)  # (E, 12 copies, 12)
+                eye = torch.eye(12, dtype=y.dtype).expand(E, 12, 12)
+                A, H = torch.autograd.grad(y, [reps[0], reps[2]], grad_outputs=eye)
+            return A.numpy(), H.numpy()
+        z = torch.cat([x, w], -1)  # (E, 15)
+        h = 1e-6 * torch.clamp(z.abs(), min=1.0)
+        pert = torch.cat([torch.diag_embed(h), -torch.diag_embed(h)], 1)  # (E, 30, 15)
+        pts = z[:, None] + pert
+        f = self.model.rhs(pts[..., :12], u[:, None].expand(E, 30, 4), pts[..., 12:])
+        J = ((f[:, :15] - f[:, 15:]) / (2 * h[..., None])).transpose(1, 2).numpy()
+        return J[..., :12], J[..., 12:]
+
     def gain(self, A: np.ndarray, H: np.ndarray):
         """Steady-state K (15, 12) and P (15, 15) of the augmented linear system."""
-        Aa = np.zeros((15, 15))
-        Aa[:12, :12], Aa[:12, 12:] = A, H
-        Aa[12:, 12:] = -self.wind_decay * np.eye(3)
-        Q = np.zeros((15, 15))
-        Q[:12, :12] = H @ np.diag(np.square(self.cfg.turbulence_sigma)) @ H.T
-        Q[:12, :12] += np.diag(np.square(self.cfg.state_process_sigma))
-        Q[12:, 12:] = self.cfg.wind_process_sigma**2 * np.eye(3)
-        return kalman_bucy_gain(Aa, self.C, Q, self.R)
+        return kalman_bucy_gain(self.augmented(A, H), self.C, self.process_noise(H), self.R)
+
+    def augmented(self, A: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """A_a (..., 15, 15) of the state augmented with the wind, for A (..., 12, 12)."""
+        Aa = np.zeros((*A.shape[:-2], 15, 15))
+        Aa[..., :12, :12], Aa[..., :12, 12:] = A, H
+        Aa[..., 12:, 12:] = -self.wind_decay * np.eye(3)
+        return Aa
+
+    def process_noise(self, H: np.ndarray) -> np.ndarray:
+        """Q_a (..., 15, 15) = blockdiag(H V H^T + Q_x, Q_w) for H (..., 12, 3)."""
+        Q = np.zeros((*H.shape[:-2], 15, 15))
+        Q[..., :12, :12] = H @ np.diag(np.square(self.cfg.turbulence_sigma)) @ H.swapaxes(-1, -2)
+        Q[..., :12, :12] += np.diag(np.square(self.cfg.state_process_sigma))
+        Q[..., 12:, 12:] = self.cfg.wind_process_sigma**2 * np.eye(3)
+        return Q
 
     # -- filter --------------------------------------------------------------------------------
     def _scales(self, x0, u0):
@@ -153,15 +209,48 @@ class KalmanBucyFilter:
         env = getattr(self.model.loads, "envelope", None)
         if env is not None:
             env.reset()
-        B, N = b.valid.shape
         self.set_sample_time(b.dt)
         z = hold_last(b.meas, b.valid)
         u = hold_last(b.controls, b.valid)
+        scales = self._scales(z[0, 0], u[0, 0])
+        with torch.no_grad():
+            if self.cfg.solver == "parallel":
+                out = _Relaxation(self, b, z, u, scales).run()
+            else:
+                out = self._sequential(b, z, u, scales)
+        wind, pvar, innov, refreshes, info = out
+        wall = time.perf_counter() - start
+        if env is not None:
+            env.warn_if_needed("EKF")
+        envelope = dict(env.outside) if env is not None else {}
+        ok = b.valid.numpy()
+        return [
+            WindEstimate(
+                "ekf",
+                b.t,
+                wind[i],
+                ok[i],
+                diagnostics={
+                    "wall_time_s": wall,
+                    "batch_size": len(wind),
+                    "refreshes": int(refreshes[i]),
+                    "innovation_rms": float(np.sqrt(np.mean(innov[i] ** 2))),
+                    "envelope_outside": envelope,
+                    **info,
+                },
+                config=asdict(self.cfg),
+                extra={"wind_var": pvar[i]},
+            )
+            for i in range(len(wind))
+        ]
+
+    def _sequential(self, b: Batch, z, u, scales):
+        """The reference: Eq. (35) sample by sample with RK4, gains refreshed on the way."""
+        B, N = b.valid.shape
         valid = b.valid.to(torch.float64).unsqueeze(-1)
         dt = b.dt
         xe = z[:, 0].clone()  # x_e(0) = x(0) (first valid measurement)
         we = torch.zeros(B, 3, dtype=torch.float64)
-        scales = self._scales(xe[0], u[0, 0])
         K = torch.zeros(B, 15, 12, dtype=torch.float64)
         Pww = np.zeros((B, 3, 3))
         lin_pt = [None] * B
@@ -184,51 +273,517 @@ class KalmanBucyFilter:
             corr = torch.einsum("bij,bj->bi", K, e)
             return f + corr[:, :12], corr[:, 12:] - self.wind_decay * w
 
-        with torch.no_grad():
+        for i in range(B):
+            refresh(i, 0)
+        refreshes[:] = 0  # the initial design is not a refresh
+        for n in range(N):
+            wind[:, n] = we.numpy()
+            pvar[:, n] = np.diagonal(Pww, axis1=1, axis2=2)
+            innov[:, n] = ((z[:, n] - xe) * valid[:, n]).norm(dim=-1).numpy()
+            pt = np.concatenate([xe[:, :9].numpy(), we.numpy()], axis=1)
             for i in range(B):
-                refresh(i, 0)
-            refreshes[:] = 0  # the initial design is not a refresh
-            for n in range(N):
-                wind[:, n] = we.numpy()
-                pvar[:, n] = np.diagonal(Pww, axis1=1, axis2=2)
-                innov[:, n] = ((z[:, n] - xe) * valid[:, n]).norm(dim=-1).numpy()
-                pt = np.concatenate([xe[:, :9].numpy(), we.numpy()], axis=1)
-                for i in range(B):
-                    if np.max(np.abs(pt[i] - lin_pt[i]) / scales) > self.cfg.refresh_threshold:
-                        refresh(i, n)
-                if n == N - 1:
+                if np.max(np.abs(pt[i] - lin_pt[i]) / scales) > self.cfg.refresh_threshold:
+                    refresh(i, n)
+            if n == N - 1:
+                break
+            un, z0, z1 = u[:, n], z[:, n], z[:, n + 1]
+            ok0, ok1 = valid[:, n], valid[:, n + 1]
+            zm, okm = (z0 + z1) / 2, ok0 * ok1
+            k1 = deriv(xe, we, un, z0, ok0)
+            k2 = deriv(xe + dt / 2 * k1[0], we + dt / 2 * k1[1], un, zm, okm)
+            k3 = deriv(xe + dt / 2 * k2[0], we + dt / 2 * k2[1], un, zm, okm)
+            k4 = deriv(xe + dt * k3[0], we + dt * k3[1], un, z1, ok1)
+            xe = xe + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            we = we + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+            if not bool(torch.isfinite(xe).all()):
+                raise RotorwindError(f"EKF diverged at t = {b.t[n]:.2f} s")
+        return wind, pvar, innov, refreshes, {"solver": "sequential"}
+
+
+# -- parallel solver ---------------------------------------------------------------------------
+_RK4_NODES = (0.5, 0.5, 1.0)  # stage k+1 starts at s_n + a_k dt slope_k
+
+
+class _Gain:
+    """One linearisation: A, H taken at `state` (15,), the gain K (15, 12) and P (15, 15).
+
+    `exact`: P solves its Riccati equation to round-off (else it is one Newton step on the
+    way there, good for a sweep but not for a committed sample).  `Jm` = A_a and `KC` = K C
+    (15, 15) make the error system e' = (Jm - ok KC) e of the linearised recursion; `counts`
+    (3,) and `points` are the out-of-box and total network evaluations of its Jacobian.
+    """
+
+    def __init__(self, state, Aa, K, P, exact: bool, counts, points: int):
+        self.state, self.Jm, self.K, self.P, self.exact = state, Aa, K, P, exact
+        self.lin = np.concatenate([state[:9], state[12:]])  # the refresh test's reference
+        self.pww = np.diagonal(P[12:, 12:]).copy()
+        self.KC = np.zeros((15, 15))
+        self.KC[:, :12] = K
+        self.counts, self.points = counts, points
+
+
+# A Newton-Kleinman correction below this (relative) leaves an error ~10x its square: P exact.
+_NK_EXACT = 1e-7
+
+
+def _newton_kleinman(Aa, Q, P, G):
+    """One Newton step on A P + P A^T - P G P + Q = 0 for E problems at once.
+
+    Aa, Q, P (E, 15, 15), G (15, 15).  The correction solves the Lyapunov equation
+    A_cl dP + dP A_cl^T = -residual(P), A_cl = A - P G, by an eigendecomposition of A_cl
+    (batched; the filter's closed loop is diagonalisable with well-conditioned eigenvectors,
+    and an inexact solve only slows the iteration, whose fixed point is the residual's zero).
+    Returns (P + dP, |dP| / |P| (E,), A_cl stable at the start (E,) bool).
+    """
+    res = Aa @ P + P @ Aa.swapaxes(-1, -2) - P @ G @ P + Q
+    lam, V = np.linalg.eig(Aa - P @ G)
+    Vi = np.linalg.inv(V)
+    Y = -(Vi @ res @ Vi.swapaxes(-1, -2)) / (lam[..., :, None] + lam[..., None, :])
+    dP = (V @ Y @ V.swapaxes(-1, -2)).real
+    dP = (dP + dP.swapaxes(-1, -2)) / 2
+    P1 = P + dP
+    rel = np.abs(dP).max((-1, -2)) / np.abs(P1).max((-1, -2))
+    return P1, rel, lam.real.max(-1) < 0
+
+
+class _EnvelopeTap:
+    """Stands in for the network model's envelope counter while the relaxation evaluates it.
+
+    The sweeps evaluate every stage point several times; the counter must see each point of
+    the final trajectory once, as in the sequential filter.  The tap keeps the per-point
+    out-of-box masks of the latest call; `add` passes on the part that is kept.
+    """
+
+    NAMES = ("alpha", "k", "gamma")
+
+    def __init__(self, model):
+        self.loads = model.loads
+        self.counter = getattr(model.loads, "envelope", None)
+        self.masks = None
+
+    def update(self, alpha, k, gamma):
+        box = self.counter.box
+        self.masks = np.stack(
+            [
+                ((v < box[n][0]) | (v > box[n][1])).detach().numpy()
+                for n, v in zip(self.NAMES, (alpha, k, gamma), strict=True)
+            ],
+            -1,
+        )
+
+    def call(self, fn, *args):
+        """fn(*args) with the tap in place of the counter; returns (result, masks (..., 3))."""
+        if self.counter is None:
+            return fn(*args), None
+        self.loads.envelope = self
+        try:
+            out = fn(*args)
+        finally:
+            self.loads.envelope = self.counter
+        return out, self.masks
+
+    def add(self, counts, points: int):
+        """Count `points` evaluations with out-of-box counts (3,) on the real counter."""
+        if self.counter is None:
+            return
+        self.counter.total += int(points)
+        for n, c in zip(self.NAMES, counts, strict=True):
+            self.counter.outside[n] += int(c)
+
+
+def _rk4_error_step(d, Jm, KC, ok, dt, rho=None):
+    """One RK4 step of the linear error system e' = (Jm - ok_k KC) e.
+
+    d (..., 15, m) start deviations (m columns); Jm, KC (..., 15, 15); ok (..., 4) stage masks;
+    rho (..., 4, 15): residuals added to stages 2-4 and to the end point (None: zero).
+    Returns the stage deviations (..., 4, 15, m) and the end deviation (..., 15, m).
+    """
+
+    def slope(k, v):
+        return Jm @ v - ok[..., k, None, None] * (KC @ v)
+
+    stages, slopes = [d], [slope(0, d)]
+    for k, a in enumerate(_RK4_NODES):
+        v = d + a * dt * slopes[-1]
+        if rho is not None:
+            v = v + rho[..., k, :, None]
+        stages.append(v)
+        slopes.append(slope(k + 1, v))
+    end = d + dt / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3])
+    if rho is not None:
+        end = end + rho[..., 3, :, None]
+    return np.stack(stages, -3), end
+
+
+def _refresh_nodes(pts, lin, scales, threshold, band: int = 16):
+    """Indices into pts (M, 12) where the sequential test refreshes, starting from lin (12,).
+
+    The test is the sequential filter's, max |pt - lin| / scales > threshold, with lin reset
+    to the point at each refresh.  Refreshes come every few samples: the test of every point
+    against the next `band` ones is one vectorised step, and the chain of refreshes then
+    only follows those offsets (scanning on where a gap is longer than the band)."""
+    M = len(pts)
+    ahead = sliding_window_view(np.concatenate([pts[1:], np.full((band, 12), np.nan)]), band, 0)
+    over = np.max(np.abs(ahead.swapaxes(1, 2) - pts[:, None]) / scales, -1) > threshold
+    step = np.where(over.any(1), over.argmax(1) + 1, 0)  # (M,) offset of the next, 0: > band
+    events, k = [], _scan(pts, 0, lin, scales, threshold)
+    while k < M:
+        events.append(k)
+        k = k + step[k] if step[k] else _scan(pts, k + 1 + band, pts[k], scales, threshold)
+    return events
+
+
+def _scan(pts, start, lin, scales, threshold, chunk: int = 32):
+    """First index >= start where pts refreshes against lin (len(pts) if none)."""
+    while start < len(pts):
+        block = np.max(np.abs(pts[start : start + chunk] - lin) / scales, axis=1) > threshold
+        if block.any():
+            return start + int(block.argmax())
+        start += chunk
+    return len(pts)
+
+
+def _chain(Phi, c):
+    """d_0 = 0, d_n+1 = Phi_n d_n + c_n for Phi (B, W, 15, 15), c (B, W, 15): (B, W+1, 15).
+
+    The only sequential part of a sweep: W small mat-vecs per flight (a plain loop over
+    rows is faster than any batched scan at this size)."""
+    B, W = c.shape[:2]
+    d = np.zeros((B, W + 1, 15))
+    for i in range(B):
+        x, out = d[i, 0], d[i]
+        for n, (P, cn) in enumerate(zip(Phi[i], c[i], strict=True)):
+            x = P.dot(x) + cn
+            out[n + 1] = x
+    return d
+
+
+def _scaled(delta, ref):
+    """|delta| / max(1, |ref|): absolute change for small states, relative for positions."""
+    return np.abs(delta) / np.maximum(1.0, np.abs(ref))
+
+
+class _Relaxation:
+    """Newton waveform relaxation of the filter's RK4 recursion on a sliding window.
+
+    Per flight b, the window holds nodes G[b] (W+1, 15) (node 0 = the committed state at sample
+    front[b]) and stage points T[b] (W, 3, 15) (RK4 stages 2-4 of each step) from the previous
+    sweep.  Arrays are (B, W, ...) over flights and window steps; indices into the window are
+    relative to the flight's front.
+    """
+
+    def __init__(self, flt: KalmanBucyFilter, b: Batch, z, u, scales):
+        self.flt, self.cfg, self.dt, self.scales = flt, flt.cfg, b.dt, scales
+        B, N = b.valid.shape
+        W = self.W = max(1, min(self.cfg.window, N - 1))
+        self.B, self.N = B, N
+        # Padded past the end (last sample repeated) so every window gathers W + 1 samples;
+        # steps past N - 1 are integrated but never committed.
+        pad = np.arange(N + W + 1).clip(max=N - 1)
+        self.z = z.numpy()[:, pad]
+        self.u = u.numpy()[:, pad]
+        self.ok = b.valid.numpy()[:, pad].astype(np.float64)
+        self.bi = np.arange(B)[:, None]
+        self.tap = _EnvelopeTap(flt.model)
+        self.G_R = flt.C.T @ np.linalg.inv(flt.R) @ flt.C  # C^T R^-1 C of the Riccati equation
+        self.front = np.zeros(B, dtype=int)
+        self.stall = np.zeros(B, dtype=int)
+        self.cache = [{} for _ in range(B)]  # absolute sample -> _Gain of a refresh there
+        self.wind = np.zeros((B, N, 3))
+        self.pvar = np.zeros((B, N, 3))
+        self.innov = np.zeros((B, N))
+        self.refreshes = np.zeros(B, dtype=int)
+        self.sweeps = self.newton_steps = self.riccati_solves = 0
+        s0 = np.concatenate([self.z[:, 0], np.zeros((B, 3))], 1)
+        self.gain = self._gains(s0, self.u[:, 0])  # the initial design (not a refresh)
+        for i, g in enumerate(self.gain):
+            self.tap.add(g.counts, g.points)
+            self.pvar[i, 0] = g.pww
+        self.G = np.zeros((B, W + 1, 15))
+        self.T = np.zeros((B, W, 3, 15))
+        self.G[:, 0] = s0
+        self.chg = np.full((B, W + 1), np.inf)  # each node's change in the last sweep
+        self._guess(np.zeros(B, dtype=int))
+
+    # -- pieces --------------------------------------------------------------------------------
+    def _gains(self, states, controls, warm=None):
+        """_Gain at E points (states (E, 15), controls (E, 4)): Jacobians in one batched call;
+        P by one Newton-Kleinman step from warm (E, 15, 15) where given and stabilising (the
+        sweeps move a refresh point a little each time, so its last P is a close start),
+        else by the Riccati solver."""
+        flt = self.flt
+        x = torch.from_numpy(np.ascontiguousarray(states[:, :12]))
+        w = torch.from_numpy(np.ascontiguousarray(states[:, 12:]))
+        u = torch.from_numpy(np.ascontiguousarray(controls))
+        (A, H), masks = self.tap.call(flt._jacobians_many, x, u, w)
+        Aa, Q = flt.augmented(A, H), flt.process_noise(H)
+        E = len(states)
+        P, exact, ok = np.zeros((E, 15, 15)), np.zeros(E, dtype=bool), np.zeros(E, dtype=bool)
+        if warm is not None:
+            P, rel, stable = _newton_kleinman(Aa, Q, warm, self.G_R)
+            ok = stable & np.isfinite(rel) & (rel < 0.5)
+            exact = ok & (rel < _NK_EXACT)
+        K = P @ flt.C.T @ np.linalg.inv(flt.R)
+        self.newton_steps += int(ok.sum())
+        self.riccati_solves += int((~ok).sum())
+        per = 12 if self.cfg.jacobian == "autograd" else 30
+        out = []
+        for e in range(E):
+            Ke, Pe = (K[e], P[e]) if ok[e] else flt.gain(A[e], H[e])
+            counts = masks[e].sum(0) if masks is not None else np.zeros(3)
+            out.append(_Gain(states[e].copy(), Aa[e], Ke, Pe, exact[e] or not ok[e], counts, per))
+        return out
+
+    def _exact_gain(self, state, control, warm):
+        """The converged gain at one point: Newton steps from warm P, the solver if slow."""
+        for _ in range(4):
+            (g,) = self._gains(state[None], control[None], warm[None])
+            if g.exact:
+                return g
+            warm = g.P
+        return self._gains(state[None], control[None])[0]
+
+    def _guess(self, keep):
+        """Fresh guesses for window nodes past keep[b] (and the steps into them): the
+        measurement for x (the filter tracks it to within the noise), the last wind for w."""
+        W = self.W
+        idx = self.front[:, None] + np.arange(W + 1)
+        zn = self.z[self.bi, idx]
+        for i, k in enumerate(keep):
+            self.chg[i, k + 1 :] = np.inf
+            self.G[i, k + 1 :, :12] = zn[i, k + 1 :]
+            self.G[i, k + 1 :, 12:] = self.G[i, k, 12:]
+            mid = (self.G[i, k:-1] + self.G[i, k + 1 :]) / 2
+            self.T[i, k:, 0] = mid
+            self.T[i, k:, 1] = mid
+            self.T[i, k:, 2] = self.G[i, k + 1 :]
+
+    def _events(self, i, G, last=None):
+        """Window nodes 1 .. last (default: the flight's remaining ones) that refresh."""
+        n_eff = min(self.W, self.N - 1 - self.front[i]) if last is None else last
+        pts = np.concatenate([G[1 : n_eff + 1, :9], G[1 : n_eff + 1, 12:]], 1)
+        ev = _refresh_nodes(pts, self.gain[i].lin, self.scales, self.cfg.refresh_threshold)
+        return [e + 1 for e in ev]
+
+    def _fresh(self, g, state, slack=1.0):
+        """Whether gain g (or None) was taken at `state`, to slack * tol."""
+        return g is not None and _scaled(g.state - state, state).max() <= slack * self.cfg.tol
+
+    def _segment_gains(self):
+        """Refreshes of the current trajectory and the gain in force at each window step.
+
+        Returns (events per flight, gains per flight (segment 0 = the front's), segment of
+        each step (B, W)).  The gain of every refresh whose point moved, or whose P is not
+        converged yet, gets one Newton-Kleinman step at the new point (all in one batch).
+        Where the guess is not finite or the step fails, the last gain stands in (such a
+        refresh is not committed before its gain is settled)."""
+        events, need = [], []
+        for i in range(self.B):
+            ev = self._events(i, self.G[i])
+            events.append(ev)
+            warm = self.gain[i].P
+            for e in ev:
+                a, state = self.front[i] + e, self.G[i, e]
+                g = self.cache[i].get(a)
+                settled = self._fresh(g, state) and g.exact
+                if not settled and np.isfinite(self.chg[i, e]):
+                    need.append((i, a, state, warm if g is None else g.P))
+                warm = warm if g is None else g.P
+        if need:
+            states = np.stack([n[2] for n in need])
+            controls = np.stack([self.u[i, a] for i, a, _, _ in need])
+            warm = np.stack([n[3] for n in need])
+            try:
+                new = self._gains(states, controls, warm)
+            except RotorwindError:
+                new = self._gains_one_by_one(states, controls, warm)
+            for (i, a, _, _), g in zip(need, new, strict=True):
+                if g is not None:
+                    self.cache[i][a] = g
+        gains, seg = [], np.zeros((self.B, self.W), dtype=int)
+        for i, ev in enumerate(events):
+            row = [self.gain[i]]
+            for e in ev:
+                g = self.cache[i].get(self.front[i] + e)
+                row.append(g if g is not None else row[-1])
+            gains.append(row)
+            seg[i] = np.searchsorted(np.asarray(ev, dtype=int), np.arange(self.W), side="right")
+        return events, gains, seg
+
+    def _gains_one_by_one(self, states, controls, warm):
+        out = []
+        for s, c, p in zip(states, controls, warm, strict=True):
+            try:
+                out.append(self._gains(s[None], c[None], p[None])[0])
+            except RotorwindError:
+                out.append(None)  # an unconverged guess; retried once the trajectory settles
+        return out
+
+    def _deriv(self, S, K, zs, us, oks):
+        """Eq. (35) at stage points S (B, W, 4, 15): f_NN (one model call) plus K (z - x)."""
+        St = torch.from_numpy(S)
+        f, masks = self.tap.call(
+            self.flt.model.rhs, St[..., :12], torch.from_numpy(us), St[..., 12:]
+        )
+        e = (zs - S[..., :12]) * oks[..., None]
+        corr = np.einsum("bnij,bnsj->bnsi", K, e)
+        D = corr
+        D[..., :12] += f.numpy()
+        D[..., 12:] -= self.flt.wind_decay * S[..., 12:]
+        return D, masks
+
+    # -- one sweep -----------------------------------------------------------------------------
+    def sweep(self):
+        B, W, dt = self.B, self.W, self.dt
+        idx = self.front[:, None] + np.arange(W + 1)
+        zn, okn = self.z[self.bi, idx], self.ok[self.bi, idx]
+        z0, z1, ok0, ok1 = zn[:, :-1], zn[:, 1:], okn[:, :-1], okn[:, 1:]
+        zm, okm = (z0 + z1) / 2, ok0 * ok1
+        zs = np.stack([z0, zm, zm, z1], 2)  # (B, W, 4, 12)
+        oks = np.stack([ok0, okm, okm, ok1], 2)  # (B, W, 4)
+        us = np.repeat(self.u[self.bi, idx[:, :-1]][:, :, None], 4, 2)  # (B, W, 4, 4)
+
+        events, gains, seg = self._segment_gains()
+        flat = [g for row in gains for g in row]
+        offset = np.cumsum([0] + [len(r) for r in gains[:-1]])
+        gseg = seg + offset[:, None]  # (B, W) index into flat
+        Jm_all = np.stack([g.Jm for g in flat])
+        KC_all = np.stack([g.KC for g in flat])
+        K_all = np.stack([g.K for g in flat])
+
+        S = np.concatenate([self.G[:, :-1, None], self.T], 2)  # (B, W, 4, 15) stage points
+        D, masks = self._deriv(S, K_all[gseg], zs, us, oks)
+        # Residuals of the stored points against RK4 with the true slopes: stage k+1 should be
+        # s_n + a_k dt D_k, the next node s_n + dt/6 (D1 + 2 D2 + 2 D3 + D4).
+        rho = np.empty((B, W, 4, 15))
+        for k, a in enumerate(_RK4_NODES):
+            rho[:, :, k] = self.G[:, :-1] + a * dt * D[:, :, k] - self.T[:, :, k]
+        incr = D[:, :, 0] + 2 * D[:, :, 1] + 2 * D[:, :, 2] + D[:, :, 3]
+        rho[:, :, 3] = self.G[:, :-1] + dt / 6 * incr - self.G[:, 1:]
+
+        # d_n+1 = Phi_n d_n + c_n: Phi per (segment, dropout pattern), c_n from d_n = 0.
+        Jm, KC = Jm_all[gseg], KC_all[gseg]
+        Phi = self._transition(Jm_all, KC_all, gseg, ok0, ok1)
+        _, c = _rk4_error_step(np.zeros((B, W, 15, 1)), Jm, KC, oks, dt, rho)
+        d = _chain(Phi, c[..., 0])
+        dst, _ = _rk4_error_step(d[:, :-1, :, None], Jm, KC, oks, dt, rho)
+        dst = dst[..., 0]  # (B, W, 4, 15)
+
+        self.G[:, 1:] += d[:, 1:]
+        self.T += dst[:, :, 1:]
+        change = np.maximum(
+            _scaled(d[:, 1:], self.G[:, 1:]).max(-1),
+            _scaled(dst[:, :, 1:], self.T).max((-1, -2)),
+        )  # (B, W)
+        self.chg[:, 1:] = np.where(np.isfinite(change), change, np.inf)
+        self.sweeps += 1
+        self._restart_non_finite()
+        self._commit(change, events, gains, masks)
+
+    def _restart_non_finite(self):
+        """A sweep that overshot to inf/nan would stay there: guess those nodes afresh."""
+        finite = np.isfinite(self.G[:, 1:]).all(-1) & np.isfinite(self.T).all((-1, -2))
+        first = np.where(finite.all(1), self.W, np.argmin(finite, 1))
+        if (first < self.W).any():
+            self._guess(first)
+
+    def _transition(self, Jm_all, KC_all, gseg, ok0, ok1):
+        """Phi (B, W, 15, 15) of each step, computed once per (segment, dropout pattern)."""
+        code = gseg * 4 + 2 * ok0.astype(int) + ok1.astype(int)
+        uniq, inv = np.unique(code, return_inverse=True)
+        s, p0, p1 = uniq // 4, (uniq // 2) % 2, uniq % 2
+        oks = np.stack([p0, p0 * p1, p0 * p1, p1], -1).astype(np.float64)
+        eye = np.broadcast_to(np.eye(15), (len(uniq), 15, 15))
+        _, Phi = _rk4_error_step(eye, Jm_all[s], KC_all[s], oks, self.dt)
+        return Phi[inv.reshape(code.shape)]
+
+    # -- commit --------------------------------------------------------------------------------
+    def _commit(self, change, events, gains, masks):
+        """Fix each flight's leading converged samples and slide its window past them."""
+        keep = np.zeros(self.B, dtype=int)
+        for i in range(self.B):
+            n_eff = min(self.W, self.N - 1 - self.front[i])
+            if n_eff == 0:
+                continue
+            bad = ~(change[i, :n_eff] < self.cfg.tol)
+            c = int(np.argmax(bad)) if bad.any() else n_eff
+            # The refreshes of the updated trajectory must be those the sweep used, each with
+            # the gain taken at its refresh point; else stop at the first other one (the steps
+            # before it do not depend on it) and take its gain at the converged point.
+            ev_new, chosen = self._events(i, self.G[i], last=c), []
+            for j, e in enumerate(ev_new):
+                if e > c:
                     break
-                un, z0, z1 = u[:, n], z[:, n], z[:, n + 1]
-                ok0, ok1 = valid[:, n], valid[:, n + 1]
-                zm, okm = (z0 + z1) / 2, ok0 * ok1
-                k1 = deriv(xe, we, un, z0, ok0)
-                k2 = deriv(xe + dt / 2 * k1[0], we + dt / 2 * k1[1], un, zm, okm)
-                k3 = deriv(xe + dt / 2 * k2[0], we + dt / 2 * k2[1], un, zm, okm)
-                k4 = deriv(xe + dt * k3[0], we + dt * k3[1], un, z1, ok1)
-                xe = xe + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-                we = we + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-                if not bool(torch.isfinite(xe).all()):
-                    raise RotorwindError(f"EKF diverged at t = {b.t[n]:.2f} s")
-        wall = time.perf_counter() - start
-        if env is not None:
-            env.warn_if_needed("EKF")
-        envelope = dict(env.outside) if env is not None else {}
-        ok = b.valid.numpy()
-        return [
-            WindEstimate(
-                "ekf",
-                b.t,
-                wind[i],
-                ok[i],
-                diagnostics={
-                    "wall_time_s": wall,
-                    "batch_size": B,
-                    "refreshes": int(refreshes[i]),
-                    "innovation_rms": float(np.sqrt(np.mean(innov[i] ** 2))),
-                    "envelope_outside": envelope,
-                },
-                config=asdict(self.cfg),
-                extra={"wind_var": pvar[i]},
-            )
-            for i in range(B)
-        ]
+                g = gains[i][j + 1] if j < len(events[i]) and events[i][j] == e else None
+                # The gain was taken at the point before the sweep, which moved < tol since.
+                if (
+                    g is None
+                    or self.cache[i].get(self.front[i] + e) is not g
+                    or not (g.exact and self._fresh(g, self.G[i, e], slack=2.0))
+                ):
+                    c, g = e, None
+                chosen.append((e, g))
+                if g is None:
+                    break
+            keep[i] = c
+            if c > 0:
+                self._record(i, c, chosen, masks)
+                self.stall[i] = 0
+            else:
+                self.stall[i] += 1
+                if self.stall[i] > self.cfg.max_sweeps:
+                    t = self.front[i] * self.dt
+                    raise RotorwindError(
+                        f"EKF parallel solver: no progress at t = {t:.2f} s after "
+                        f"{self.cfg.max_sweeps} sweeps (the filter may diverge there); use "
+                        "estimator.solver=sequential or a shorter estimator.window_samples"
+                    )
+        self._slide(keep)
+
+    def _record(self, i, c, refreshes, masks):
+        """Outputs of samples front+1 .. front+c; refreshes [(window node, gain or None)]."""
+        f0 = self.front[i]
+        G = self.G[i, 1 : c + 1]
+        rows = slice(f0 + 1, f0 + c + 1)
+        self.wind[i, rows] = G[:, 12:]
+        e = (self.z[i, rows] - G[:, :12]) * self.ok[i, rows, None]
+        self.innov[i, rows] = np.sqrt((e * e).sum(-1))
+        if masks is not None:
+            self.tap.add(masks[i, :c].sum((0, 1)), 4 * c)
+        # pvar of sample n comes from the gain in force before n's own refresh (step n - 1).
+        gain, lo = self.gain[i], 0
+        for e, g in refreshes:
+            self.pvar[i, f0 + lo + 1 : f0 + e + 1] = gain.pww
+            if g is None:  # a refresh the sweep did not foresee or settle, at the commit point
+                cached = self.cache[i].get(f0 + e)
+                warm = gain.P if cached is None else cached.P
+                g = self._exact_gain(self.G[i, e], self.u[i, f0 + e], warm)
+            self.tap.add(g.counts, g.points)
+            gain, lo = g, e
+        self.pvar[i, f0 + lo + 1 : f0 + c + 1] = gain.pww
+        self.refreshes[i] += len(refreshes)
+        self.gain[i] = gain
+        self.front[i] = f0 + c
+        self.cache[i] = {a: g for a, g in self.cache[i].items() if a > self.front[i]}
+
+    def _slide(self, keep):
+        """Shift each window by its committed samples; guess the new tail."""
+        W = self.W
+        for i, c in enumerate(keep):
+            if c:
+                self.chg[i, : W + 1 - c] = self.chg[i, c:].copy()
+                self.G[i, : W + 1 - c] = self.G[i, c:].copy()
+                self.T[i, : W - c] = self.T[i, c:].copy()
+        self._guess(np.where(keep > 0, W - keep, W))
+
+    def run(self):
+        while (self.front < self.N - 1).any():
+            self.sweep()
+        info = {
+            "solver": "parallel",
+            "window": self.W,
+            "sweeps": self.sweeps,
+            "gain_newton_steps": self.newton_steps,
+            "riccati_solves": self.riccati_solves,
+        }
+        return self.wind, self.pvar, self.innov, self.refreshes, info

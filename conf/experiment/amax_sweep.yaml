@@ -1,0 +1,18 @@
+# @package _global_
+# Paper claim: a_MAX trades turbulence reproduction against the speed of the mean estimate.
+# python scripts/evaluate.py -m +experiment=amax_sweep ; python scripts/claims.py claim=amax sweep_dir=...
+defaults:
+  - override /hydra/launcher: local_joblib
+
+cases: [case1, case3]
+variants:
+  - name: paper
+    sensors: {}
+
+hydra:
+  sweep:
+    dir: multirun/amax/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.override_dirname}
+  sweeper:
+    params:
+      vt.a_max_mps2: 0.1,0.3,1.0,3.0,10.0

@@ -1,0 +1,18 @@
+# @package _global_
+# Paper claim: an EKF refresh threshold above 5 % "does not always permit the convergence".
+# python scripts/evaluate.py -m +experiment=refresh_sweep ; python scripts/claims.py claim=refresh sweep_dir=...
+defaults:
+  - override /hydra/launcher: local_joblib
+
+cases: [case3, case4]
+variants:
+  - name: paper
+    sensors: {}
+
+hydra:
+  sweep:
+    dir: multirun/refresh/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.override_dirname}
+  sweeper:
+    params:
+      ekf.refresh_threshold: 0.01,0.02,0.05,0.1,0.2,0.5

@@ -1,0 +1,18 @@
+"""Summarise a claim sweep: python scripts/claims.py claim=amax|refresh sweep_dir=DIR"""
+
+import hydra
+
+from rotorwind.tasks.common import output_dir, report_errors
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="claims")
+@report_errors
+def main(cfg):
+    from rotorwind.evaluation.claims import run
+
+    for row in run(cfg, output_dir()):
+        print(row)
+
+
+if __name__ == "__main__":
+    main()

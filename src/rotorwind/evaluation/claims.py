@@ -1,0 +1,124 @@
+"""Summaries of the sweeps that check the paper's secondary claims (one figure, one table)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ..atomic import write_json, write_text
+from ..errors import ConfigError, RotorwindError
+from ..flight.figures import plt, save_figure
+
+CLAIMS = {"amax": "vt.a_max_mps2", "refresh": "ekf.refresh_threshold"}
+
+
+def load_sweep(sweep_dir: Path, key: str) -> list[tuple[float, dict]]:
+    """(swept value, results.json) per job, sorted by value; the value read from the job's
+    recorded Hydra overrides."""
+    runs = []
+    for res in sorted(Path(sweep_dir).glob("*/results.json")):
+        overrides = yaml.safe_load((res.parent / ".hydra" / "overrides.yaml").read_text())
+        values = [o.split("=", 1)[1] for o in overrides if o.split("=", 1)[0] == key]
+        if values:
+            runs.append((float(values[0]), json.loads(res.read_text())))
+    if not runs:
+        raise RotorwindError(f"no job of {sweep_dir} overrides {key}")
+    return sorted(runs, key=lambda r: r[0])
+
+
+def amax_rows(runs) -> list[dict]:
+    rows = []
+    for value, res in runs:
+        c1, c3 = res["cases"].get("case1"), res["cases"].get("case3")
+        rows.append(
+            {
+                "a_max_mps2": value,
+                "case1_settle_s": c1["vt"]["w_settle_time_s"] if c1 else None,
+                "case1_overshoot_mps": c1["vt"]["w_overshoot_mps"] if c1 else None,
+                "case3_max_abs_mean_err_mps": max(abs(e) for e in c3["vt"]["mean_err_mps"])
+                if c3
+                else None,
+                "case3_std_est_mps": c3["vt"]["std_mps"] if c3 else None,
+                "case3_std_true_mps": c3["truth"]["std_mps"] if c3 else None,
+                "case3_rmse_mps": c3["vt"]["rmse_mps"] if c3 else None,
+            }
+        )
+    return rows
+
+
+def refresh_rows(runs) -> list[dict]:
+    rows = []
+    for value, res in runs:
+        row = {"refresh_threshold": value}
+        for name in ("case3", "case4"):
+            c = res["cases"].get(name)
+            if c is None:
+                continue
+            e = c["ekf"]
+            row[name] = {
+                "refreshes": e["diagnostics"].get("refreshes"),
+                "wall_time_s": e["wall_time_s"],
+                "rmse_mps": e["rmse_mps"],
+                "max_abs_err_mps": e["max_abs_err_mps"],
+                "converged": bool(np.all(np.isfinite(e["rmse_mps"])) and max(e["rmse_mps"]) < 1.0),
+            }
+        rows.append(row)
+    return rows
+
+
+def amax_figure(rows, path):
+    a = [r["a_max_mps2"] for r in rows]
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
+    ax[0].semilogx(a, [r["case1_settle_s"] or np.nan for r in rows], "o-")
+    ax[0].set_ylabel("case 1 VT settling time [s]")
+    ax[1].semilogx(a, [r["case3_max_abs_mean_err_mps"] for r in rows], "o-")
+    ax[1].set_ylabel("case 3 max |mean error| [m/s]")
+    std = np.array([r["case3_std_est_mps"] for r in rows])
+    for i, comp in enumerate(("ug", "vg", "wg")):
+        ax[2].semilogx(a, std[:, i], "o-", label=f"est {comp}")
+    ax[2].axhline(
+        np.mean([r["case3_std_true_mps"] for r in rows]), color="k", ls=":", label="true (mean)"
+    )
+    ax[2].set_ylabel("case 3 sigma of the estimate [m/s]")
+    ax[2].legend(fontsize=8)
+    for x in ax:
+        x.set_xlabel("a_MAX [m/s^2]")
+        x.axvline(1.0, color="grey", lw=0.8)
+        x.grid(alpha=0.3)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def refresh_figure(rows, path):
+    thr = [100 * r["refresh_threshold"] for r in rows]
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
+    for name in ("case3", "case4"):
+        if name not in rows[0]:
+            continue
+        ax[0].semilogx(thr, [r[name]["refreshes"] for r in rows], "o-", label=name)
+        ax[1].semilogx(thr, [r[name]["wall_time_s"] for r in rows], "o-", label=name)
+        ax[2].semilogx(thr, [max(r[name]["rmse_mps"]) for r in rows], "o-", label=name)
+    for x, label in zip(ax, ("refreshes", "EKF wall time [s]", "worst rmse [m/s]"), strict=True):
+        x.set_xlabel("refresh threshold [%]")
+        x.set_ylabel(label)
+        x.axvline(5.0, color="grey", lw=0.8)
+        x.grid(alpha=0.3)
+        x.legend(fontsize=8)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def run(cfg, out_dir: Path) -> list[dict]:
+    claim = str(cfg["claim"])
+    if claim not in CLAIMS:
+        raise ConfigError("claim", f"unknown claim {claim!r}; one of {list(CLAIMS)}")
+    runs = load_sweep(Path(cfg["sweep_dir"]), CLAIMS[claim])
+    rows = amax_rows(runs) if claim == "amax" else refresh_rows(runs)
+    out_dir = Path(out_dir)
+    (amax_figure if claim == "amax" else refresh_figure)(rows, out_dir / f"{claim}.png")
+    write_json(out_dir / f"{claim}.json", rows)
+    write_text(out_dir / f"{claim}.md", "\n".join(json.dumps(r) for r in rows) + "\n")
+    return rows
