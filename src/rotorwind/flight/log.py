@@ -25,7 +25,6 @@ from __future__ import annotations
 import copy
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_write
 from ..errors import LogFormatError
 from ..vehicle.dynamics import CONTROL_NAMES, STATE_NAMES
 
@@ -198,7 +198,7 @@ class FlightLog:
             )
         self.validate(allow_nan=True)
         entries = dict(self.arrays(), meta=np.array(_meta_json(self.meta)), format=np.array(FORMAT))
-        _atomic_write(path, lambda fh: np.savez(fh, **entries))
+        atomic_write(path, lambda fh: np.savez(fh, **entries))
         return path
 
     @classmethod
@@ -278,21 +278,3 @@ def _meta_json(meta: Any) -> str:
         return json.dumps(meta, default=_json_default, sort_keys=True)
     except (TypeError, ValueError) as exc:
         raise LogFormatError(f"field 'meta': not JSON-serialisable ({exc})") from exc
-
-
-def _atomic_write(path: Path, write) -> None:
-    """Call ``write(fh)`` on a temp file next to ``path``, fsync it, then os.replace it.
-
-    An exception leaves ``path`` untouched and removes the temp file.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

@@ -23,8 +23,9 @@ from typing import Any
 
 import numpy as np
 
+from ..atomic import atomic_write
 from ..errors import LogFormatError
-from .log import FlightLog, _atomic_write, _meta_json
+from .log import FlightLog, _meta_json
 
 SUPPORTED_SUFFIXES = (".npz", ".csv", ".parquet")
 ESTIMATORS = ("vt", "ekf")
@@ -336,9 +337,9 @@ def write_table(log: FlightLog, path: str | os.PathLike) -> Path:
         return log.save(path)
     columns = _table_columns(log)
     if suffix == ".csv":
-        _atomic_write(path, lambda fh: fh.write(_csv_text(columns).encode("utf-8")))
+        atomic_write(path, lambda fh: fh.write(_csv_text(columns).encode("utf-8")))
     else:
-        _atomic_write(path, lambda fh: _write_parquet(fh, columns, log.meta))
+        atomic_write(path, lambda fh: _write_parquet(fh, columns, log.meta))
     return path
 
 
