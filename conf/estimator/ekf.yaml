@@ -10,3 +10,7 @@ refresh_threshold: 0.05   # relative state drift that refreshes A, H, K; paper: 
 rate_ref_factor: 0.01     # rate reference = this * V_f / D [rad/s]; paper (as the LQR)
 jacobian: autograd        # autograd | central_difference (the paper's)
 measurement_intensity: sigma2_dt  # R = sigma^2 dt (continuous equivalent of samples every dt) | sigma2 (R = sigma^2 literally)
+solver: parallel          # parallel (Newton waveform relaxation on a sliding window, same result) | sequential (the reference)
+window_samples: 1000      # samples in the parallel solver's sliding window; assumed (speed only)
+tol: 1.0e-11              # parallel-solver convergence, state change / max(1, |state|); assumed (speed only)
+max_sweeps: 4             # parallel-solver sweeps without a committed sample before it steps on sequentially (e.g. deep in a long dropout); assumed (speed only)

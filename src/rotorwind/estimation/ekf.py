@@ -20,17 +20,23 @@ variance sigma^2 every dt (configurable, `measurement_intensity`).  A sample
 with a non-finite measurement contributes no innovation: the filter predicts through the gap.
 
 Two solvers give the same discrete solution (the RK4 recursion and its refreshes):
-- ``sequential``: the recursion sample by sample, four model calls per sample;
+- ``sequential``: the reference, sample by sample: four model calls per sample, and per refresh
+  one Jacobian and one Riccati solution (the 5 % test fires every ~5 samples on noisy data);
 - ``parallel`` (default): Newton waveform relaxation on a window sliding along the flight.  A
   sweep evaluates f_NN at every RK4 stage point of the window in one batched call (at the
-  previous sweep's trajectory), finds the refreshes that trajectory triggers and their gains,
-  and then solves the RK4 recursion with f linearised about the stored stage points, using the
-  A, H of the segment's refresh as Jacobian.  With the innovation term linear already, each
-  step of that recursion is affine, d_n+1 = Phi_n d_n + c_n, in the 15-state, so the only
-  sequential work is a chain of 15 x 15 mat-vecs.  The leading samples whose trajectory no
-  longer changes (< `tol`) and whose refreshes are settled are committed, the window slides on.
-  At convergence the stage points are the stored ones, so the result is the sequential RK4
-  solution (to `tol`) with the same refreshes; the linearisation only sets the sweep count.
+  previous sweep's trajectory), finds where that trajectory refreshes, and updates the gains
+  there in one batch (Jacobians in one call; P by one Newton-Kleinman step from the last P at
+  that refresh, which the sweeps move only a little).  It then solves the RK4 recursion with f
+  linearised about the stored stage points, the A, H of each segment's refresh as Jacobian:
+  with the innovation term linear already, every step is affine in the 15-state,
+  d_n+1 = Phi_n d_n + c_n, so the only sequential work is a chain of 15 x 15 mat-vecs.  The
+  leading samples that no longer change (< `tol`, scaled) and whose refreshes are the ones the
+  sweep used, with converged gains, are committed; the window slides on.  At convergence the
+  stage points are the stored ones, so the result is the sequential RK4 solution (to `tol`)
+  with the same refreshes; the linearisation only sets the sweep count.  Where the sweeps
+  stall (deep in a long dropout the prediction can run far from any linearisation) it takes
+  sequential steps.  With centred-difference Jacobians the two agree only to ~1e-8: their
+  1/h amplifies the solvers' round-off differences in the state.
 """
 
 from __future__ import annotations
@@ -68,9 +74,9 @@ class EKFConfig:
     jacobian: str = "autograd"
     measurement_intensity: str = "sigma2_dt"
     solver: str = "parallel"
-    window: int = 200  # samples in the sliding window of the parallel solver
+    window: int = 1000  # samples in the sliding window of the parallel solver
     tol: float = 1e-11  # sweep convergence: state change / max(1, |state|), parallel solver
-    max_sweeps: int = 50  # sweeps without a committed sample before the parallel solver gives up
+    max_sweeps: int = 4  # sweeps without a committed sample before stepping on sequentially
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> EKFConfig:
@@ -308,17 +314,18 @@ class _Gain:
     """One linearisation: A, H taken at `state` (15,), the gain K (15, 12) and P (15, 15).
 
     `exact`: P solves its Riccati equation to round-off (else it is one Newton step on the
-    way there, good for a sweep but not for a committed sample).  `Jm` = A_a and `KC` = K C
-    (15, 15) make the error system e' = (Jm - ok KC) e of the linearised recursion; `counts`
-    (3,) and `points` are the out-of-box and total network evaluations of its Jacobian.
+    way there, good for a sweep but not for a committed sample).  `Mcl` = A_a - K C and
+    `KC` = K C (15, 15) make the error system of the linearised recursion; `counts` (3,) and
+    `points` are the out-of-box and total network evaluations of its Jacobian.
     """
 
     def __init__(self, state, Aa, K, P, exact: bool, counts, points: int):
-        self.state, self.Jm, self.K, self.P, self.exact = state, Aa, K, P, exact
+        self.state, self.K, self.P, self.exact = state, K, P, exact
         self.lin = np.concatenate([state[:9], state[12:]])  # the refresh test's reference
         self.pww = np.diagonal(P[12:, 12:]).copy()
         self.KC = np.zeros((15, 15))
         self.KC[:, :12] = K
+        self.Mcl = Aa - self.KC
         self.counts, self.points = counts, points
 
 
@@ -333,7 +340,7 @@ def _newton_kleinman(Aa, Q, P, G):
     A_cl dP + dP A_cl^T = -residual(P), A_cl = A - P G, by an eigendecomposition of A_cl
     (batched; the filter's closed loop is diagonalisable with well-conditioned eigenvectors,
     and an inexact solve only slows the iteration, whose fixed point is the residual's zero).
-    Returns (P + dP, |dP| / |P| (E,), A_cl stable at the start (E,) bool).
+    Returns (P + dP, its relative size (E,), A_cl stable at the start (E,) bool).
     """
     res = Aa @ P + P @ Aa.swapaxes(-1, -2) - P @ G @ P + Q
     lam, V = np.linalg.eig(Aa - P @ G)
@@ -342,7 +349,11 @@ def _newton_kleinman(Aa, Q, P, G):
     dP = (V @ Y @ V.swapaxes(-1, -2)).real
     dP = (dP + dP.swapaxes(-1, -2)) / 2
     P1 = P + dP
-    rel = np.abs(dP).max((-1, -2)) / np.abs(P1).max((-1, -2))
+    # Relative to the standard deviations: |dP_ij| / sqrt(P_ii P_jj), a covariance's scale
+    # (the position variances are 10^4 times the wind's; max |dP| / max |P| would hide the
+    # wind block's error).
+    sd = np.sqrt(np.abs(np.diagonal(P1, axis1=-2, axis2=-1)))
+    rel = (np.abs(dP) / (sd[..., :, None] * sd[..., None, :])).max((-1, -2))
     return P1, rel, lam.real.max(-1) < 0
 
 
@@ -391,16 +402,18 @@ class _EnvelopeTap:
             self.counter.outside[n] += int(c)
 
 
-def _rk4_error_step(d, Jm, KC, ok, dt, rho=None):
-    """One RK4 step of the linear error system e' = (Jm - ok_k KC) e.
+def _rk4_error_step(d, Mcl, KC, gap, dt, rho=None):
+    """One RK4 step of the linear error system e' = (Mcl + gap_k KC) e.
 
-    d (..., 15, m) start deviations (m columns); Jm, KC (..., 15, 15); ok (..., 4) stage masks;
-    rho (..., 4, 15): residuals added to stages 2-4 and to the end point (None: zero).
-    Returns the stage deviations (..., 4, 15, m) and the end deviation (..., 15, m).
+    Mcl = A_a - K C is the closed loop; gap (..., 4) is 1 at stages without innovation
+    (dropouts), or None if there are none.  d (..., 15, m) start deviations (m columns);
+    Mcl, KC (..., 15, 15); rho (..., 4, 15): residuals added to stages 2-4 and to the end
+    point (None: zero).  Returns the stage deviations (..., 4, 15, m) and the end one (..., 15, m).
     """
 
     def slope(k, v):
-        return Jm @ v - ok[..., k, None, None] * (KC @ v)
+        out = Mcl @ v
+        return out if gap is None else out + gap[..., k, None, None] * (KC @ v)
 
     stages, slopes = [d], [slope(0, d)]
     for k, a in enumerate(_RK4_NODES):
@@ -473,9 +486,10 @@ class _Relaxation:
     """
 
     def __init__(self, flt: KalmanBucyFilter, b: Batch, z, u, scales):
-        self.flt, self.cfg, self.dt, self.scales = flt, flt.cfg, b.dt, scales
+        self.flt, self.cfg, self.dt, self.t, self.scales = flt, flt.cfg, b.dt, b.t, scales
         B, N = b.valid.shape
-        W = self.W = max(1, min(self.cfg.window, N - 1))
+        # The window's arrays are (B, W, 15, 15) a few times over: cap B * W for big batches.
+        W = self.W = max(1, min(self.cfg.window, N - 1, max(16, 8192 // B)))
         self.B, self.N = B, N
         # Padded past the end (last sample repeated) so every window gathers W + 1 samples;
         # steps past N - 1 are integrated but never committed.
@@ -487,7 +501,9 @@ class _Relaxation:
         self.tap = _EnvelopeTap(flt.model)
         self.G_R = flt.C.T @ np.linalg.inv(flt.R) @ flt.C  # C^T R^-1 C of the Riccati equation
         self.front = np.zeros(B, dtype=int)
-        self.stall = np.zeros(B, dtype=int)
+        self.stall = np.zeros(B, dtype=int)  # sweeps since the flight's last commit
+        self.burst = np.ones(B, dtype=int)  # sequential steps the next stall will take
+        self.direct_steps = 0
         self.cache = [{} for _ in range(B)]  # absolute sample -> _Gain of a refresh there
         self.wind = np.zeros((B, N, 3))
         self.pvar = np.zeros((B, N, 3))
@@ -495,7 +511,8 @@ class _Relaxation:
         self.refreshes = np.zeros(B, dtype=int)
         self.sweeps = self.newton_steps = self.riccati_solves = 0
         s0 = np.concatenate([self.z[:, 0], np.zeros((B, 3))], 1)
-        self.gain = self._gains(s0, self.u[:, 0])  # the initial design (not a refresh)
+        # The initial design (not a refresh)
+        self.gain = [self._exact_gain(s, c) for s, c in zip(s0, self.u[:, 0], strict=True)]
         for i, g in enumerate(self.gain):
             self.tap.add(g.counts, g.points)
             self.pvar[i, 0] = g.pww
@@ -503,14 +520,20 @@ class _Relaxation:
         self.T = np.zeros((B, W, 3, 15))
         self.G[:, 0] = s0
         self.chg = np.full((B, W + 1), np.inf)  # each node's change in the last sweep
-        self._guess(np.zeros(B, dtype=int))
+        self.age = np.zeros((B, W + 1), dtype=int)  # sweeps each node has been through
+        self.swept = 0  # sum of the committed nodes' ages
+        for i in range(B):
+            self._guess(i, 0)
 
     # -- pieces --------------------------------------------------------------------------------
-    def _gains(self, states, controls, warm=None):
-        """_Gain at E points (states (E, 15), controls (E, 4)): Jacobians in one batched call;
-        P by one Newton-Kleinman step from warm (E, 15, 15) where given and stabilising (the
-        sweeps move a refresh point a little each time, so its last P is a close start),
-        else by the Riccati solver."""
+    def _gains(self, states, controls, warm=None, exact=False):
+        """_Gain at E points (states (E, 15), controls (E, 4)), None where there is none.
+
+        Jacobians in one batched call.  P by Newton-Kleinman steps from warm (E, 15, 15):
+        the sweeps move a refresh point a little each time, so its last P is a close start
+        and one step per sweep keeps up with it.  With `exact` (or no warm start) the steps
+        go on to convergence and the Riccati solver takes the rest.  An unconverged guess
+        can be far off (non-finite Jacobian, no stabilising start): its gain is None."""
         flt = self.flt
         x = torch.from_numpy(np.ascontiguousarray(states[:, :12]))
         w = torch.from_numpy(np.ascontiguousarray(states[:, 12:]))
@@ -518,45 +541,65 @@ class _Relaxation:
         (A, H), masks = self.tap.call(flt._jacobians_many, x, u, w)
         Aa, Q = flt.augmented(A, H), flt.process_noise(H)
         E = len(states)
-        P, exact, ok = np.zeros((E, 15, 15)), np.zeros(E, dtype=bool), np.zeros(E, dtype=bool)
-        if warm is not None:
-            P, rel, stable = _newton_kleinman(Aa, Q, warm, self.G_R)
-            ok = stable & np.isfinite(rel) & (rel < 0.5)
-            exact = ok & (rel < _NK_EXACT)
+        P = np.zeros((E, 15, 15))
+        ok = np.isfinite(Aa).all((-1, -2))
+        done = np.zeros(E, dtype=bool)  # P converged
+        if warm is None:
+            ok[:] = False
+        else:
+            P[:] = warm
+            for _ in range(4 if exact else 1):
+                rows = np.flatnonzero(ok & ~done)
+                if not rows.size:
+                    break
+                try:
+                    P[rows], rel, stable = _newton_kleinman(Aa[rows], Q[rows], P[rows], self.G_R)
+                except np.linalg.LinAlgError:  # an eigensolver failure: leave it to the solver
+                    rel, stable = np.full(len(rows), np.inf), np.zeros(len(rows), dtype=bool)
+                ok[rows] = stable & np.isfinite(rel) & (rel < 0.5)
+                done[rows] = ok[rows] & (rel < _NK_EXACT)
+                self.newton_steps += int(ok[rows].sum())
         K = P @ flt.C.T @ np.linalg.inv(flt.R)
-        self.newton_steps += int(ok.sum())
-        self.riccati_solves += int((~ok).sum())
         per = 12 if self.cfg.jacobian == "autograd" else 30
         out = []
         for e in range(E):
-            Ke, Pe = (K[e], P[e]) if ok[e] else flt.gain(A[e], H[e])
+            if (exact or warm is None) and not done[e] and np.isfinite(Aa[e]).all():
+                try:
+                    K[e], P[e] = flt.gain(A[e], H[e])
+                except RotorwindError:
+                    out.append(None)
+                    continue
+                self.riccati_solves += 1
+                ok[e] = done[e] = True
+            if not ok[e]:
+                out.append(None)
+                continue
             counts = masks[e].sum(0) if masks is not None else np.zeros(3)
-            out.append(_Gain(states[e].copy(), Aa[e], Ke, Pe, exact[e] or not ok[e], counts, per))
+            out.append(_Gain(states[e].copy(), Aa[e], K[e], P[e], done[e], counts, per))
         return out
 
-    def _exact_gain(self, state, control, warm):
-        """The converged gain at one point: Newton steps from warm P, the solver if slow."""
-        for _ in range(4):
-            (g,) = self._gains(state[None], control[None], warm[None])
-            if g.exact:
-                return g
-            warm = g.P
-        return self._gains(state[None], control[None])[0]
+    def _exact_gain(self, state, control, warm=None):
+        """The converged gain at one point (warm P (15, 15): a start for Newton's method)."""
+        (g,) = self._gains(state[None], control[None], None if warm is None else warm[None], True)
+        if g is None:
+            raise RotorwindError(
+                "EKF: no stabilising Riccati solution (or a non-finite Jacobian) at the "
+                f"estimate {np.array2string(state, precision=3)}"
+            )
+        return g
 
-    def _guess(self, keep):
-        """Fresh guesses for window nodes past keep[b] (and the steps into them): the
+    def _guess(self, i, k):
+        """Fresh guesses for flight i's window nodes past k (and the steps into them): the
         measurement for x (the filter tracks it to within the noise), the last wind for w."""
-        W = self.W
-        idx = self.front[:, None] + np.arange(W + 1)
-        zn = self.z[self.bi, idx]
-        for i, k in enumerate(keep):
-            self.chg[i, k + 1 :] = np.inf
-            self.G[i, k + 1 :, :12] = zn[i, k + 1 :]
-            self.G[i, k + 1 :, 12:] = self.G[i, k, 12:]
-            mid = (self.G[i, k:-1] + self.G[i, k + 1 :]) / 2
-            self.T[i, k:, 0] = mid
-            self.T[i, k:, 1] = mid
-            self.T[i, k:, 2] = self.G[i, k + 1 :]
+        zn = self.z[i, self.front[i] + k + 1 : self.front[i] + self.W + 1]
+        self.chg[i, k + 1 :] = np.inf
+        self.age[i, k + 1 :] = 0
+        self.G[i, k + 1 :, :12] = zn
+        self.G[i, k + 1 :, 12:] = self.G[i, k, 12:]
+        mid = (self.G[i, k:-1] + self.G[i, k + 1 :]) / 2
+        self.T[i, k:, 0] = mid
+        self.T[i, k:, 1] = mid
+        self.T[i, k:, 2] = self.G[i, k + 1 :]
 
     def _events(self, i, G, last=None):
         """Window nodes 1 .. last (default: the flight's remaining ones) that refresh."""
@@ -574,9 +617,10 @@ class _Relaxation:
 
         Returns (events per flight, gains per flight (segment 0 = the front's), segment of
         each step (B, W)).  The gain of every refresh whose point moved, or whose P is not
-        converged yet, gets one Newton-Kleinman step at the new point (all in one batch).
-        Where the guess is not finite or the step fails, the last gain stands in (such a
-        refresh is not committed before its gain is settled)."""
+        converged yet, gets one Newton-Kleinman step at the new point (all in one batch);
+        the first one starts from the previous refresh's P.  At nodes not swept yet (a raw
+        guess, whose refreshes are mostly noise) or where the step fails, the last gain
+        stands in; such a refresh is not committed before its gain is settled."""
         events, need = [], []
         for i in range(self.B):
             ev = self._events(i, self.G[i])
@@ -593,10 +637,7 @@ class _Relaxation:
             states = np.stack([n[2] for n in need])
             controls = np.stack([self.u[i, a] for i, a, _, _ in need])
             warm = np.stack([n[3] for n in need])
-            try:
-                new = self._gains(states, controls, warm)
-            except RotorwindError:
-                new = self._gains_one_by_one(states, controls, warm)
+            new = self._gains(states, controls, warm)
             for (i, a, _, _), g in zip(need, new, strict=True):
                 if g is not None:
                     self.cache[i][a] = g
@@ -610,14 +651,18 @@ class _Relaxation:
             seg[i] = np.searchsorted(np.asarray(ev, dtype=int), np.arange(self.W), side="right")
         return events, gains, seg
 
-    def _gains_one_by_one(self, states, controls, warm):
-        out = []
-        for s, c, p in zip(states, controls, warm, strict=True):
-            try:
-                out.append(self._gains(s[None], c[None], p[None])[0])
-            except RotorwindError:
-                out.append(None)  # an unconverged guess; retried once the trajectory settles
-        return out
+    def _inputs(self):
+        """Measurements zs (B, W, 4, 12), innovation masks oks (B, W, 4) and controls
+        us (B, W, 4, 4) at the RK4 stages of every window step, as the sequential filter
+        takes them: z and validity at the ends, their mean and product at the midpoint."""
+        idx = self.front[:, None] + np.arange(self.W + 1)
+        zn, okn = self.z[self.bi, idx], self.ok[self.bi, idx]
+        z0, z1, ok0, ok1 = zn[:, :-1], zn[:, 1:], okn[:, :-1], okn[:, 1:]
+        zm, okm = (z0 + z1) / 2, ok0 * ok1
+        zs = np.stack([z0, zm, zm, z1], 2)
+        oks = np.stack([ok0, okm, okm, ok1], 2)
+        us = np.repeat(self.u[self.bi, idx[:, :-1]][:, :, None], 4, 2)
+        return zs, oks, us
 
     def _deriv(self, S, K, zs, us, oks):
         """Eq. (35) at stage points S (B, W, 4, 15): f_NN (one model call) plus K (z - x)."""
@@ -625,48 +670,58 @@ class _Relaxation:
         f, masks = self.tap.call(
             self.flt.model.rhs, St[..., :12], torch.from_numpy(us), St[..., 12:]
         )
-        e = (zs - S[..., :12]) * oks[..., None]
-        corr = np.einsum("bnij,bnsj->bnsi", K, e)
-        D = corr
+        D = np.einsum("bnij,bnsj->bnsi", K, (zs - S[..., :12]) * oks[..., None])
         D[..., :12] += f.numpy()
         D[..., 12:] -= self.flt.wind_decay * S[..., 12:]
         return D, masks
 
+    def _residuals(self, D):
+        """rho (B, W, 4, 15): how far the stored points are from RK4 with the slopes D at
+        them: stage k+1 should be s_n + a_k dt D_k, the next node s_n + dt/6 (D1 + 2 D2 +
+        2 D3 + D4).  Zero at convergence."""
+        G, T, dt = self.G, self.T, self.dt
+        rho = np.empty((self.B, self.W, 4, 15))
+        for k, a in enumerate(_RK4_NODES):
+            rho[:, :, k] = G[:, :-1] + a * dt * D[:, :, k] - T[:, :, k]
+        incr = D[:, :, 0] + 2 * D[:, :, 1] + 2 * D[:, :, 2] + D[:, :, 3]
+        rho[:, :, 3] = G[:, :-1] + dt / 6 * incr - G[:, 1:]
+        return rho
+
+    def _transition(self, Mcl_all, KC_all, gseg, oks):
+        """Phi (B, W, 15, 15) of each step, computed once per (segment, dropout pattern)."""
+        ok0, ok1 = oks[..., 0].astype(int), oks[..., 3].astype(int)
+        code = gseg * 4 + 2 * ok0 + ok1
+        uniq, inv = np.unique(code, return_inverse=True)
+        s, p0, p1 = uniq // 4, (uniq // 2) % 2, uniq % 2
+        okp = np.stack([p0, p0 * p1, p0 * p1, p1], -1)
+        gap = None if okp.all() else 1.0 - okp
+        eye = np.broadcast_to(np.eye(15), (len(uniq), 15, 15))
+        _, Phi = _rk4_error_step(eye, Mcl_all[s], KC_all[s], gap, self.dt)
+        return Phi[inv.reshape(code.shape)]
+
     # -- one sweep -----------------------------------------------------------------------------
     def sweep(self):
+        """One Newton sweep over every flight's window, then commit what converged."""
         B, W, dt = self.B, self.W, self.dt
-        idx = self.front[:, None] + np.arange(W + 1)
-        zn, okn = self.z[self.bi, idx], self.ok[self.bi, idx]
-        z0, z1, ok0, ok1 = zn[:, :-1], zn[:, 1:], okn[:, :-1], okn[:, 1:]
-        zm, okm = (z0 + z1) / 2, ok0 * ok1
-        zs = np.stack([z0, zm, zm, z1], 2)  # (B, W, 4, 12)
-        oks = np.stack([ok0, okm, okm, ok1], 2)  # (B, W, 4)
-        us = np.repeat(self.u[self.bi, idx[:, :-1]][:, :, None], 4, 2)  # (B, W, 4, 4)
-
+        zs, oks, us = self._inputs()
         events, gains, seg = self._segment_gains()
         flat = [g for row in gains for g in row]
-        offset = np.cumsum([0] + [len(r) for r in gains[:-1]])
-        gseg = seg + offset[:, None]  # (B, W) index into flat
-        Jm_all = np.stack([g.Jm for g in flat])
+        gseg = seg + np.cumsum([0] + [len(r) for r in gains[:-1]])[:, None]  # into flat
+        Mcl_all = np.stack([g.Mcl for g in flat])
         KC_all = np.stack([g.KC for g in flat])
-        K_all = np.stack([g.K for g in flat])
+        Mcl, KC = Mcl_all[gseg], KC_all[gseg]
 
         S = np.concatenate([self.G[:, :-1, None], self.T], 2)  # (B, W, 4, 15) stage points
-        D, masks = self._deriv(S, K_all[gseg], zs, us, oks)
-        # Residuals of the stored points against RK4 with the true slopes: stage k+1 should be
-        # s_n + a_k dt D_k, the next node s_n + dt/6 (D1 + 2 D2 + 2 D3 + D4).
-        rho = np.empty((B, W, 4, 15))
-        for k, a in enumerate(_RK4_NODES):
-            rho[:, :, k] = self.G[:, :-1] + a * dt * D[:, :, k] - self.T[:, :, k]
-        incr = D[:, :, 0] + 2 * D[:, :, 1] + 2 * D[:, :, 2] + D[:, :, 3]
-        rho[:, :, 3] = self.G[:, :-1] + dt / 6 * incr - self.G[:, 1:]
+        D, masks = self._deriv(S, KC[..., :12], zs, us, oks)
+        rho = self._residuals(D)
 
-        # d_n+1 = Phi_n d_n + c_n: Phi per (segment, dropout pattern), c_n from d_n = 0.
-        Jm, KC = Jm_all[gseg], KC_all[gseg]
-        Phi = self._transition(Jm_all, KC_all, gseg, ok0, ok1)
-        _, c = _rk4_error_step(np.zeros((B, W, 15, 1)), Jm, KC, oks, dt, rho)
+        # The linearised recursion's deviations from the stored points: d_n+1 = Phi_n d_n +
+        # c_n from d_0 = 0 (the committed state), c_n the step from d_n = 0.
+        gap = None if oks.all() else 1.0 - oks
+        Phi = self._transition(Mcl_all, KC_all, gseg, oks)
+        _, c = _rk4_error_step(np.zeros((B, W, 15, 1)), Mcl, KC, gap, dt, rho)
         d = _chain(Phi, c[..., 0])
-        dst, _ = _rk4_error_step(d[:, :-1, :, None], Jm, KC, oks, dt, rho)
+        dst, _ = _rk4_error_step(d[:, :-1, :, None], Mcl, KC, gap, dt, rho)
         dst = dst[..., 0]  # (B, W, 4, 15)
 
         self.G[:, 1:] += d[:, 1:]
@@ -674,8 +729,9 @@ class _Relaxation:
         change = np.maximum(
             _scaled(d[:, 1:], self.G[:, 1:]).max(-1),
             _scaled(dst[:, :, 1:], self.T).max((-1, -2)),
-        )  # (B, W)
+        )  # (B, W): each step's largest (scaled) change of its stage points and end node
         self.chg[:, 1:] = np.where(np.isfinite(change), change, np.inf)
+        self.age += 1
         self.sweeps += 1
         self._restart_non_finite()
         self._commit(change, events, gains, masks)
@@ -683,67 +739,68 @@ class _Relaxation:
     def _restart_non_finite(self):
         """A sweep that overshot to inf/nan would stay there: guess those nodes afresh."""
         finite = np.isfinite(self.G[:, 1:]).all(-1) & np.isfinite(self.T).all((-1, -2))
-        first = np.where(finite.all(1), self.W, np.argmin(finite, 1))
-        if (first < self.W).any():
-            self._guess(first)
-
-    def _transition(self, Jm_all, KC_all, gseg, ok0, ok1):
-        """Phi (B, W, 15, 15) of each step, computed once per (segment, dropout pattern)."""
-        code = gseg * 4 + 2 * ok0.astype(int) + ok1.astype(int)
-        uniq, inv = np.unique(code, return_inverse=True)
-        s, p0, p1 = uniq // 4, (uniq // 2) % 2, uniq % 2
-        oks = np.stack([p0, p0 * p1, p0 * p1, p1], -1).astype(np.float64)
-        eye = np.broadcast_to(np.eye(15), (len(uniq), 15, 15))
-        _, Phi = _rk4_error_step(eye, Jm_all[s], KC_all[s], oks, self.dt)
-        return Phi[inv.reshape(code.shape)]
+        for i in np.flatnonzero(~finite.all(1)):
+            self._guess(i, int(np.argmin(finite[i])))
 
     # -- commit --------------------------------------------------------------------------------
     def _commit(self, change, events, gains, masks):
         """Fix each flight's leading converged samples and slide its window past them."""
-        keep = np.zeros(self.B, dtype=int)
         for i in range(self.B):
             n_eff = min(self.W, self.N - 1 - self.front[i])
             if n_eff == 0:
                 continue
             bad = ~(change[i, :n_eff] < self.cfg.tol)
             c = int(np.argmax(bad)) if bad.any() else n_eff
-            # The refreshes of the updated trajectory must be those the sweep used, each with
-            # the gain taken at its refresh point; else stop at the first other one (the steps
-            # before it do not depend on it) and take its gain at the converged point.
-            ev_new, chosen = self._events(i, self.G[i], last=c), []
-            for j, e in enumerate(ev_new):
-                if e > c:
-                    break
-                g = gains[i][j + 1] if j < len(events[i]) and events[i][j] == e else None
-                # The gain was taken at the point before the sweep, which moved < tol since.
-                if (
-                    g is None
-                    or self.cache[i].get(self.front[i] + e) is not g
-                    or not (g.exact and self._fresh(g, self.G[i, e], slack=2.0))
-                ):
-                    c, g = e, None
-                chosen.append((e, g))
-                if g is None:
-                    break
-            keep[i] = c
+            c, chosen = self._settled_prefix(i, c, events[i], gains[i])
             if c > 0:
                 self._record(i, c, chosen, masks)
-                self.stall[i] = 0
-            else:
-                self.stall[i] += 1
-                if self.stall[i] > self.cfg.max_sweeps:
-                    t = self.front[i] * self.dt
-                    raise RotorwindError(
-                        f"EKF parallel solver: no progress at t = {t:.2f} s after "
-                        f"{self.cfg.max_sweeps} sweeps (the filter may diverge there); use "
-                        "estimator.solver=sequential or a shorter estimator.window_samples"
-                    )
-        self._slide(keep)
+                self._slide(i, c)
+            # Where the linearisation does not carry (a long dropout that lets the prediction
+            # run away, say) sweeps commit next to nothing: step on sequentially then, in
+            # bursts that grow while that lasts.
+            if c >= max(1, self.W // 64):
+                self.stall[i], self.burst[i] = 0, 1
+                continue
+            self.stall[i] += 1
+            if self.stall[i] >= self.cfg.max_sweeps:
+                self._slide(i, self._direct(i, self.burst[i]))
+                self.stall[i], self.burst[i] = 0, min(2 * self.burst[i], 64)
+
+    def _settled_prefix(self, i, c, used, gains):
+        """Shorten a converged prefix of c steps to what the sweep's refreshes support.
+
+        The refreshes of the updated trajectory must be those the sweep used (used, gains:
+        its window nodes and gains, gains[0] the front's), each with a settled gain taken at
+        its refresh point.  At the first one that differs the prefix stops (the steps before
+        it do not depend on it); a refresh there gets its gain when committed.  Returns
+        (c, [(window node, gain or None to take)] of the refreshes in the prefix)."""
+        old = [e for e in used if e <= c]
+        new = self._events(i, self.G[i], last=c)
+        chosen = []
+        for j in range(max(len(old), len(new))):
+            e_old = old[j] if j < len(old) else None
+            e_new = new[j] if j < len(new) else None
+            if e_old != e_new:  # a refresh moved, appeared or went
+                c = min(e for e in (e_old, e_new) if e is not None)
+                if e_new == c:
+                    chosen.append((c, None))
+                break
+            g = gains[j + 1]
+            # Taken at the point before the sweep, which moved < tol since.
+            if self.cache[i].get(self.front[i] + e_new) is not g or not (
+                g.exact and self._fresh(g, self.G[i, e_new], slack=2.0)
+            ):
+                c = e_new
+                chosen.append((c, None))
+                break
+            chosen.append((e_new, g))
+        return c, chosen
 
     def _record(self, i, c, refreshes, masks):
         """Outputs of samples front+1 .. front+c; refreshes [(window node, gain or None)]."""
         f0 = self.front[i]
         G = self.G[i, 1 : c + 1]
+        self.swept += int(self.age[i, 1 : c + 1].sum())
         rows = slice(f0 + 1, f0 + c + 1)
         self.wind[i, rows] = G[:, 12:]
         e = (self.z[i, rows] - G[:, :12]) * self.ok[i, rows, None]
@@ -766,24 +823,68 @@ class _Relaxation:
         self.front[i] = f0 + c
         self.cache[i] = {a: g for a, g in self.cache[i].items() if a > self.front[i]}
 
-    def _slide(self, keep):
-        """Shift each window by its committed samples; guess the new tail."""
+    def _direct(self, i, m):
+        """m steps of flight i by the sequential recursion itself (RK4 from the front, one
+        model call per stage, the refresh test at every node); returns the steps taken."""
+        flt, dt, f0 = self.flt, self.dt, self.front[i]
+        m = min(m, self.N - 1 - f0)
+        s, gain, refreshes, counts = self.G[i, 0].copy(), self.gain[i], [], np.zeros(3)
+
+        def slope(v, a, z, ok):
+            """Eq. (35) at v (15,) with controls u_a, measurement z and its weight ok."""
+            vt = torch.from_numpy(v)
+            f, masks = self.tap.call(
+                flt.model.rhs, vt[:12], torch.from_numpy(self.u[i, a]), vt[12:]
+            )
+            if masks is not None:
+                counts[:] += masks
+            out = gain.K @ ((z - v[:12]) * ok)
+            out[:12] += f.numpy()
+            out[12:] -= flt.wind_decay * v[12:]
+            return out
+
+        for n in range(m):
+            a = f0 + n
+            z0, z1, ok0, ok1 = self.z[i, a], self.z[i, a + 1], self.ok[i, a], self.ok[i, a + 1]
+            zm, okm = (z0 + z1) / 2, ok0 * ok1
+            k1 = slope(s, a, z0, ok0)
+            k2 = slope(s + dt / 2 * k1, a, zm, okm)
+            k3 = slope(s + dt / 2 * k2, a, zm, okm)
+            k4 = slope(s + dt * k3, a, z1, ok1)
+            s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if not np.isfinite(s).all():
+                raise RotorwindError(f"EKF diverged at t = {self.t[a]:.2f} s")
+            self.G[i, n + 1] = s
+            lin = np.concatenate([s[:9], s[12:]])
+            if np.max(np.abs(lin - gain.lin) / self.scales) > self.cfg.refresh_threshold:
+                gain = self._exact_gain(s, self.u[i, a + 1], gain.P)
+                refreshes.append((n + 1, gain))
+        self.tap.add(counts, 4 * m)
+        self.direct_steps += m
+        self._record(i, m, refreshes, None)
+        return m
+
+    def _slide(self, i, c):
+        """Shift flight i's window by its c committed samples; guess the new tail."""
         W = self.W
-        for i, c in enumerate(keep):
-            if c:
-                self.chg[i, : W + 1 - c] = self.chg[i, c:].copy()
-                self.G[i, : W + 1 - c] = self.G[i, c:].copy()
-                self.T[i, : W - c] = self.T[i, c:].copy()
-        self._guess(np.where(keep > 0, W - keep, W))
+        self.chg[i, : W + 1 - c] = self.chg[i, c:].copy()
+        self.age[i, : W + 1 - c] = self.age[i, c:].copy()
+        self.G[i, : W + 1 - c] = self.G[i, c:].copy()
+        self.T[i, : W - c] = self.T[i, c:].copy()
+        self._guess(i, W - c)
 
     def run(self):
-        while (self.front < self.N - 1).any():
-            self.sweep()
+        # A far-off guess can overflow in a sweep; that is handled (_restart_non_finite).
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            while (self.front < self.N - 1).any():
+                self.sweep()
         info = {
             "solver": "parallel",
             "window": self.W,
             "sweeps": self.sweeps,
+            "sweeps_per_sample": self.swept / max(1, self.B * (self.N - 1)),
             "gain_newton_steps": self.newton_steps,
             "riccati_solves": self.riccati_solves,
+            "direct_steps": int(self.direct_steps),
         }
         return self.wind, self.pvar, self.innov, self.refreshes, info

@@ -1,0 +1,22 @@
+# Verification of exported networks: python scripts/verify_surrogates.py [checkpoints=<folder>]
+defaults:
+  - vehicle: shrouded_fan
+  - _self_
+
+checkpoints: null         # folder with manifest.json; null: checkpoints/ (the shipped networks)
+n_samples: 100000         # fresh uniform points per box, at least 100,000; issue #3
+grid_points: 401          # per axis, dense grid over each box; assumed
+seed: 20240601            # -, a seed training never uses (training: data.seed*1009 + 1..6); assumed
+target_pct: 1.0           # %, max |NN - analytic| / max |analytic| per network; paper
+zero_tol: 1.0e-15         # -, max |value| below which a coefficient is zero by symmetry; assumed
+threads: 2                # -, torch threads; assumed
+near_op:                  # region reported separately (the estimators fly here)
+  alpha_halfwidth_deg: 15.0   # deg, around the reference alpha; assumed
+  k: [1.2, 1.8]               # -; assumed
+  gamma_halfwidth: 0.05       # -, around the reference gamma; assumed
+
+hydra:
+  run:
+    dir: runs/verify/${now:%Y-%m-%d_%H-%M-%S}
+  job:
+    chdir: false

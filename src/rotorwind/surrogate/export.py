@@ -1,0 +1,351 @@
+"""Export of the trained networks and the loader the estimators use.
+
+A checkpoint folder holds
+
+- `surrogates_<sha12>.safetensors`: every tensor (stacked weights per group, input and output
+  normalisation, the constant derivatives and the reference controls), float64;
+- `manifest.json`: format version, the weights file's name and SHA-256, coefficient names, input
+  ranges, normalisation, derivatives, the digest of the vehicle parameters they were trained
+  from, the measured max errors, the training summary and library versions.
+
+Writing is atomic: the weights go to a temporary file renamed (`os.replace`) to a name carrying
+their hash, then the manifest is written the same way; an interrupted export leaves the previous
+manifest pointing at the previous weights.  Reading uses `safetensors` only, never pickle, so a
+pickled file (with or without code in it) is refused as "not a safetensors file".
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import tempfile
+from dataclasses import asdict
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+
+import torch
+
+from ..errors import CheckpointError
+from ..paths import CHECKPOINT_DIR
+from ..vehicle.coefficients import ROTOR_NAMES, ROTOR_RATE_INPUTS, SHROUD_NAMES, SHROUD_RATE_INPUTS
+from ..vehicle.params import VehicleParams, default_vehicle
+from .networks import N_INPUTS, StackedMLP, layer_sizes, stacked_forward
+
+FORMAT = "rotorwind-surrogates"
+FORMAT_VERSION = 1
+MANIFEST = "manifest.json"
+GROUPS = ("shroud", "rotor")
+NAMES = {"shroud": SHROUD_NAMES, "rotor": ROTOR_NAMES}
+INPUTS = {"shroud": ("alpha", "k"), "rotor": ("alpha", "gamma")}
+CONTROL_INPUTS = ("dA", "dB", "dC", "dP")
+GAMMA_CONVENTION = (
+    "gamma = V/(Omega R); gamma < 0 is the same flow with the velocity reversed: "
+    "(u_r, w_r) = gamma Omega R (cos alpha, sin alpha), i.e. flight backwards with the opposite "
+    "vertical component. Run-time models use gamma >= 0 with the sideslip rotation."
+)
+ZERO_RULE = (
+    "A coefficient whose max |value| over its box is below zero_tol (by the axial symmetry) has "
+    "out_mean = out_std = 0: its network returns exactly 0; its criterion is max |NN| == 0."
+)
+_VERSIONED = ("rotorwind", "torch", "lightning", "safetensors", "hydra-core", "numpy")
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version()}
+    for name in _VERSIONED:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _atomic_write_bytes(path: Path, blob: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; exports are ordinary files
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(blob)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def group_tensors(net: StackedMLP, group: str, start: int) -> dict:
+    s = slice(start, start + 6)
+    out = {}
+    for i, (w, b) in enumerate(zip(net.weights, net.biases, strict=True)):
+        out[f"{group}.w{i}"] = w.detach()[s]
+        out[f"{group}.b{i}"] = b.detach()[s]
+    for k in ("in_lo", "in_hi", "out_mean", "out_std"):
+        out[f"{group}.{k}"] = getattr(net, k)[s]
+    return out
+
+
+def expected_shapes(hidden) -> dict:
+    sizes = layer_sizes(hidden)
+    shapes = {}
+    for g in GROUPS:
+        for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+            shapes[f"{g}.w{i}"] = (6, a, b)
+            shapes[f"{g}.b{i}"] = (6, 1, b)
+        shapes[f"{g}.in_lo"] = shapes[f"{g}.in_hi"] = (6, 1, N_INPUTS)
+        shapes[f"{g}.out_mean"] = shapes[f"{g}.out_std"] = (6, 1)
+    shapes["rotor.controls_ref"] = (4,)
+    shapes["rotor.rate_derivatives"] = (6, 3)
+    shapes["rotor.control_derivatives"] = (6, 4)
+    shapes["shroud.rate_derivatives"] = (6, 3)
+    return shapes
+
+
+def export_networks(net: StackedMLP, data, out_dir, metrics: dict | None = None,
+                    training: dict | None = None, params: VehicleParams | None = None) -> Path:
+    """Write the twelve networks (shroud 0-5, rotor 6-11 of `net`) and the manifest.
+
+    data: the `SurrogateData` they were trained on (normalisation, boxes, derivatives, digest).
+    metrics: name -> {max_abs_err, max_abs_value, max_err_pct, ...} measured on held-out data.
+    Returns the manifest path.
+    """
+    from safetensors.torch import save
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    der = data.derivatives
+    tensors = {}
+    for g, start in (("shroud", 0), ("rotor", 6)):
+        tensors.update(group_tensors(net, g, start))
+    tensors["rotor.controls_ref"] = der.controls_ref
+    tensors["rotor.rate_derivatives"] = der.rotor_rate
+    tensors["rotor.control_derivatives"] = der.rotor_control
+    tensors["shroud.rate_derivatives"] = der.shroud_rate
+    tensors = {k: v.detach().to(torch.float64).contiguous().clone() for k, v in tensors.items()}
+    blob = save(tensors, metadata={"format": FORMAT, "format_version": str(FORMAT_VERSION),
+                                   "vehicle_digest": data.vehicle_digest})
+    sha = hashlib.sha256(blob).hexdigest()
+    weights = out_dir / f"surrogates_{sha[:12]}.safetensors"
+    _atomic_write_bytes(weights, blob)
+
+    metrics = metrics or {}
+    box = data.spec.box
+    op = data.op
+    groups = {}
+    for g, start in (("shroud", 0), ("rotor", 6)):
+        coeffs = []
+        for j, name in enumerate(NAMES[g]):
+            k = start + j
+            entry = {
+                "name": name,
+                "zero_by_symmetry": bool(data.zero[k]),
+                "out_mean": float(net.out_mean[k, 0]),
+                "out_std": float(net.out_std[k, 0]),
+            }
+            entry.update(metrics.get(name, {}))
+            coeffs.append(entry)
+        groups[g] = {
+            "inputs": list(INPUTS[g]),
+            "input_units": ["rad", "-"],
+            "input_range": {n: list(box[n]) for n in INPUTS[g]},
+            "input_normalization": "x_n = 2 (x - lo) / (hi - lo) - 1 over input_range",
+            "output_normalization": "y = out_mean + out_std * z",
+            "coefficients": coeffs,
+            "rate_derivative_inputs": list(ROTOR_RATE_INPUTS if g == "rotor" else SHROUD_RATE_INPUTS),
+            "rate_derivatives": (der.rotor_rate if g == "rotor" else der.shroud_rate).tolist(),
+        }
+    groups["rotor"].update({
+        "reference_point": {"speed_mps": op.speed, "altitude_m": op.altitude, "alpha": op.alpha,
+                            "gamma": op.gamma, "controls": list(op.controls),
+                            "description": "level trim of the analytic model"},
+        "controls_ref": der.controls_ref.tolist(),
+        "control_inputs": list(CONTROL_INPUTS),
+        "control_derivatives": der.rotor_control.tolist(),
+        "derivative_step": data.spec.derivative_step,
+        "derivatives_note": "constant, by centred differences of the analytic rotor model at "
+                            "the reference point (step %g)" % data.spec.derivative_step,
+    })
+    groups["shroud"]["derivatives_note"] = (
+        "the stand-in shroud model's rate derivatives do not depend on (alpha, k): this matrix "
+        "is exact over the whole box"
+    )
+    manifest = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "weights_file": weights.name,
+        "weights_sha256": sha,
+        "vehicle_digest": data.vehicle_digest,
+        "vehicle_params": asdict(params) if params is not None else None,
+        "architecture": {"inputs": N_INPUTS, "hidden": list(net.hidden), "activation": "tanh",
+                         "output": "linear", "networks": 12, "dtype": "float64"},
+        "box": {k: list(v) for k, v in box.items()},
+        "gamma_convention": GAMMA_CONVENTION,
+        "zero_rule": ZERO_RULE,
+        "groups": groups,
+        "training": training or {},
+        "versions": versions(),
+    }
+    mpath = out_dir / MANIFEST
+    _atomic_write_bytes(mpath, (json.dumps(manifest, indent=1) + "\n").encode())
+    for old in out_dir.glob("surrogates_*.safetensors"):
+        if old.name != weights.name:
+            old.unlink(missing_ok=True)
+    return mpath
+
+
+class NetworkCoefficientSet:
+    """The exported networks behind the `CoefficientSet` interface.
+
+    `shroud(alpha, k)` and `rotor(alpha, gamma)` take float64 tensors (or numbers) of any
+    broadcastable shape and return (..., 6), each group in one batched pass over its six stacked
+    networks; differentiable in the inputs.  Attributes: vehicle_digest, controls_ref (4,),
+    rotor_rate_derivatives (6, 3), rotor_control_derivatives (6, 4), shroud_rate_derivatives
+    (6, 3), box (alpha/k/gamma -> (lo, hi), radians), names, max_errors, manifest, path.
+    """
+
+    def __init__(self, tensors: dict, manifest: dict, path: Path):
+        self.manifest = manifest
+        self.path = path
+        self.vehicle_digest = manifest["vehicle_digest"]
+        self.box = {k: tuple(v) for k, v in manifest["box"].items()}
+        self.controls_ref = tensors["rotor.controls_ref"]
+        self.rotor_rate_derivatives = tensors["rotor.rate_derivatives"]
+        self.rotor_control_derivatives = tensors["rotor.control_derivatives"]
+        self.shroud_rate_derivatives = tensors["shroud.rate_derivatives"]
+        n_layers = len(manifest["architecture"]["hidden"]) + 1
+        self._groups = {}
+        for g in GROUPS:
+            self._groups[g] = (
+                [tensors[f"{g}.w{i}"] for i in range(n_layers)],
+                [tensors[f"{g}.b{i}"] for i in range(n_layers)],
+                tensors[f"{g}.in_lo"], tensors[f"{g}.in_hi"],
+                tensors[f"{g}.out_mean"], tensors[f"{g}.out_std"],
+            )
+        self.names = {g: NAMES[g] for g in GROUPS}
+        self.max_errors = {c["name"]: c.get("max_err_pct") for g in GROUPS
+                           for c in manifest["groups"][g]["coefficients"]}
+
+    def _evaluate(self, group, a, b):
+        a = torch.as_tensor(a, dtype=torch.float64)
+        b = torch.as_tensor(b, dtype=torch.float64)
+        a, b = torch.broadcast_tensors(a, b)
+        shape = a.shape
+        x = torch.stack((a.reshape(-1), b.reshape(-1)), -1).unsqueeze(0).expand(6, -1, -1)
+        return stacked_forward(x, *self._groups[group]).T.reshape(*shape, 6)
+
+    def shroud(self, alpha, k):
+        """(C_x, C_y, C_z, C_l, C_m, C_n) at zero rates, shape (..., 6)."""
+        return self._evaluate("shroud", alpha, k)
+
+    def rotor(self, alpha, gamma):
+        """(C_xT, C_yT, C_zT, C_lT, C_mT, C_nT) at zero rates and controls_ref, (..., 6)."""
+        return self._evaluate("rotor", alpha, gamma)
+
+    def stacked(self) -> StackedMLP:
+        """The twelve networks as one `StackedMLP` (shroud 0-5, rotor 6-11)."""
+        hidden = self.manifest["architecture"]["hidden"]
+        net = StackedMLP(12, hidden)
+        with torch.no_grad():
+            for i in range(len(hidden) + 1):
+                net.weights[i].copy_(torch.cat([self._groups[g][0][i] for g in GROUPS]))
+                net.biases[i].copy_(torch.cat([self._groups[g][1][i] for g in GROUPS]))
+            for j, k in enumerate(("in_lo", "in_hi", "out_mean", "out_std")):
+                getattr(net, k).copy_(torch.cat([self._groups[g][2 + j] for g in GROUPS]))
+        return net
+
+
+def _fail(path, what):
+    raise CheckpointError(f"surrogate checkpoint {path}: {what}")
+
+
+def load_coefficient_set(path=None, params: VehicleParams | None = None) -> NetworkCoefficientSet:
+    """Load and check exported networks (default: the shipped `checkpoints/`).
+
+    path: a checkpoint folder or its manifest.json.  params: the vehicle the caller simulates or
+    estimates with (default: the shipped vehicle config); its digest must equal the one the
+    networks were trained from.  Raises CheckpointError naming the problem: missing or corrupt
+    files, a modified weights file, wrong tensor names or shapes, wrong coefficient names, or a
+    vehicle-parameter mismatch.
+    """
+    from safetensors import SafetensorError
+    from safetensors.torch import load as st_load
+
+    path = Path(CHECKPOINT_DIR if path is None else path)
+    mpath = path / MANIFEST if path.is_dir() else path
+    if not mpath.is_file():
+        _fail(mpath, "missing (no manifest.json there); train and export with "
+                     "`python scripts/train.py` or pass the checkpoint folder")
+    try:
+        manifest = json.loads(mpath.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        _fail(mpath, f"the manifest is not valid JSON (corrupt?): {exc}")
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        _fail(mpath, f"not a {FORMAT} manifest")
+    if manifest.get("format_version") != FORMAT_VERSION:
+        _fail(mpath, f"format_version {manifest.get('format_version')!r} is not the supported "
+                     f"{FORMAT_VERSION}; re-export with this version of rotorwind")
+    try:
+        hidden = [int(h) for h in manifest["architecture"]["hidden"]]
+        wfile = mpath.parent / manifest["weights_file"]
+        sha = manifest["weights_sha256"]
+        digest = manifest["vehicle_digest"]
+        groups = manifest["groups"]
+        box = manifest["box"]
+    except (KeyError, TypeError, ValueError) as exc:
+        _fail(mpath, f"the manifest lacks a required entry: {exc!r}")
+    P = params if params is not None else default_vehicle()
+    if digest != P.digest():
+        _fail(mpath, f"vehicle parameter mismatch: the networks were trained for vehicle digest "
+                     f"{digest}, the vehicle given has digest {P.digest()}; retrain with "
+                     "`python scripts/train.py` for these parameters")
+    if not wfile.is_file():
+        _fail(mpath, f"the weights file {wfile.name} is missing")
+    if _sha256(wfile) != sha:
+        _fail(wfile, "SHA-256 mismatch with the manifest: the weights file is corrupt or was "
+                     "modified after export")
+    blob = wfile.read_bytes()
+    try:
+        tensors = st_load(blob)
+    except (SafetensorError, ValueError, RuntimeError, OSError) as exc:
+        _fail(wfile, f"not a safetensors file (pickled or corrupt files are refused): {exc}")
+    shapes = expected_shapes(hidden)
+    if set(tensors) != set(shapes):
+        missing, extra = sorted(set(shapes) - set(tensors)), sorted(set(tensors) - set(shapes))
+        _fail(wfile, f"tensor names do not match: missing {missing}, unexpected {extra}")
+    for k, shape in shapes.items():
+        t = tensors[k]
+        if tuple(t.shape) != shape:
+            _fail(wfile, f"tensor {k} has shape {tuple(t.shape)}, expected {shape}")
+        if t.dtype != torch.float64:
+            _fail(wfile, f"tensor {k} has dtype {t.dtype}, expected float64")
+        if not bool(torch.isfinite(t).all()):
+            _fail(wfile, f"tensor {k} has non-finite values")
+    for g in GROUPS:
+        got = [c.get("name") for c in groups.get(g, {}).get("coefficients", [])]
+        if tuple(got) != NAMES[g]:
+            _fail(mpath, f"{g} coefficient names {got} do not match {list(NAMES[g])}")
+        lo, hi = tensors[f"{g}.in_lo"][:, 0, :], tensors[f"{g}.in_hi"][:, 0, :]
+        for j, inp in enumerate(INPUTS[g]):
+            rng = torch.tensor(box[inp], dtype=torch.float64)
+            if not (torch.equal(lo[:, j], rng[0].expand(6)) and
+                    torch.equal(hi[:, j], rng[1].expand(6))):
+                _fail(mpath, f"{g} input range of {inp} in the manifest does not match the "
+                             "weights file's normalisation")
+        for c, std in zip(groups[g]["coefficients"], tensors[f"{g}.out_std"][:, 0], strict=True):
+            if bool(c.get("zero_by_symmetry")) != bool(std == 0):
+                _fail(mpath, f"{c['name']}: zero_by_symmetry disagrees with out_std = {float(std)}")
+    return NetworkCoefficientSet(tensors, manifest, mpath)

@@ -1,0 +1,198 @@
+"""The EKF's parallel solver (Newton waveform relaxation) against the sequential reference.
+
+Both integrate Eq. (35) with the same RK4 steps and refresh the gains at the same samples;
+the parallel one only changes the order of the work, so the results agree to round-off.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from rotorwind.errors import ConfigError
+from rotorwind.estimation.base import stack_logs
+from rotorwind.estimation.ekf import EKFConfig, KalmanBucyFilter
+from rotorwind.estimation.nn_model import network_model
+from rotorwind.flight.run import Setup, fly
+from rotorwind.flight.sensors import PAPER_STATE_SIGMA
+from rotorwind.paths import CONF_DIR
+from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
+from rotorwind.vehicle.params import default_vehicle
+
+TOL_MPS = 1e-9
+
+
+def _yaml(rel):
+    return yaml.safe_load((CONF_DIR / rel).read_text())
+
+
+def _flight(duration, seed):
+    """A noisy flight in a turbulent 3-D wind (paper sensors)."""
+    case = {
+        "name": "test",
+        "duration_s": duration,
+        "speed_mps": 30.0,
+        "altitude_m": 100.0,
+        "seed": seed,
+        "window_s": [0.0, duration],
+        "wind": {
+            "mean_mps": [1.0, 1.0, -1.0],
+            "turbulence": {"sigma_mps": [0.2, 0.2, 0.2], "scale_m": [100.0, 100.0, 100.0]},
+        },
+    }
+    cfg = {
+        "vehicle": _yaml("vehicle/shrouded_fan.yaml"),
+        "controller": _yaml("controller/lqr.yaml"),
+        "sim": _yaml("sim/default.yaml"),
+        "sensors": _yaml("sensors/paper.yaml"),
+        "case": case,
+    }
+    return fly(Setup.from_config(cfg), progress=False).log
+
+
+@pytest.fixture(scope="module")
+def model():
+    params = default_vehicle()
+    return network_model(params, AnalyticCoefficientSet(params))
+
+
+@pytest.fixture(scope="module")
+def noisy():
+    return _flight(4.0, seed=5)
+
+
+def _both(model, logs, **cfg):
+    """(sequential, parallel) estimates of the logs, one batch each."""
+    batch = stack_logs(logs, "state", "state")
+    out = []
+    for solver in ("sequential", "parallel"):
+        est = KalmanBucyFilter(
+            model, EKFConfig(state_sigma=PAPER_STATE_SIGMA, solver=solver, **cfg)
+        )
+        out.append(est.estimate_batch(batch))
+    return out
+
+
+def _assert_same(seq, par, var_rtol=1e-9):
+    for s, p in zip(seq, par, strict=True):
+        assert np.abs(p.wind - s.wind).max() < TOL_MPS
+        assert p.diagnostics["refreshes"] == s.diagnostics["refreshes"]
+        assert np.allclose(p.extra["wind_var"], s.extra["wind_var"], rtol=var_rtol, atol=1e-12)
+        inn_s, inn_p = s.diagnostics["innovation_rms"], p.diagnostics["innovation_rms"]
+        assert inn_p == pytest.approx(inn_s, rel=1e-10)
+        assert np.array_equal(p.covered, s.covered)
+
+
+def test_parallel_equals_sequential_noisy_flight(model, noisy):
+    (seq,), (par,) = _both(model, noisy)
+    assert seq.diagnostics["refreshes"] > 20  # the refreshes are part of what is compared
+    _assert_same([seq], [par])
+    assert par.diagnostics["solver"] == "parallel" and par.diagnostics["sweeps"] > 0
+
+
+def test_parallel_equals_sequential_through_dropout(model, noisy):
+    log = copy.deepcopy(noisy)
+    gap = (log.t > 1.3) & (log.t < 1.9)
+    log.state[gap] = np.nan
+    log.state[np.flatnonzero(log.t > 3.0)[0]] = np.nan  # and a single lost sample
+    seq, par = _both(model, log, window=150)
+    _assert_same(seq, par)
+    assert not par[0].covered[gap].any()
+
+
+def test_long_dropout_steps_on_sequentially(model, noisy):
+    """With no measurement for 2.5 s the prediction runs far from any linearisation; the
+    solver then takes sequential steps where the sweeps stall, with the same result.
+
+    Out there the Riccati problem is stiff (closed-loop eigenvalues down to -4e3 s^-1) and
+    scipy's solution leaves a residual that a Newton step moves P by 1e-4 (relative): the
+    parallel solver's Newton-refined P is the more accurate one.  The gain is unused in the
+    gap, so the wind agrees to round-off; the wind variance only to the solver's accuracy."""
+    log = copy.deepcopy(noisy.slice(0.0, 3.0))
+    log.state[log.t > 0.5] = np.nan
+    seq, par = _both(model, log)
+    _assert_same(seq, par, var_rtol=1e-3)
+    assert par[0].diagnostics["direct_steps"] > 0
+
+
+@pytest.mark.parametrize("window", [1, 7, 10_000])
+def test_window_size_does_not_change_the_result(model, noisy, window):
+    log = noisy.slice(0.0, 1.0)
+    seq, par = _both(model, log, window=window)
+    _assert_same(seq, par)
+
+
+def test_batched_flights_refresh_on_their_own(model, noisy):
+    other = copy.deepcopy(noisy)
+    other.state = other.state + 0.02 * np.random.default_rng(2).standard_normal(other.state.shape)
+    logs = [noisy.slice(0.0, 2.0), other.slice(0.0, 2.0)]
+    seq, par = _both(model, logs)
+    _assert_same(seq, par)
+    assert seq[0].diagnostics["refreshes"] != seq[1].diagnostics["refreshes"]
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        {"wind_model": "gauss_markov", "gauss_markov_time": 2.0},
+        {"measurement_intensity": "sigma2", "refresh_threshold": 0.02},
+    ],
+)
+def test_parallel_equals_sequential_other_settings(model, noisy, cfg):
+    seq, par = _both(model, noisy.slice(0.0, 1.5), **cfg)
+    _assert_same(seq, par)
+
+
+def test_central_differences_agree_to_their_round_off(model, noisy):
+    """Centred differences (step 1e-6) turn round-off in the state into Jacobian noise of
+    ~eps |f| / h ~ 1e-9 relative; the two solvers' states differ at round-off, so their
+    gains, and winds, agree to that level rather than to 1e-9 m/s."""
+    seq, par = _both(model, noisy.slice(0.0, 1.5), jacobian="central_difference")
+    assert np.abs(par[0].wind - seq[0].wind).max() < 1e-7
+    assert par[0].diagnostics["refreshes"] == seq[0].diagnostics["refreshes"]
+
+
+def test_envelope_counts_match(noisy):
+    """Each stage point and refresh Jacobian of the final trajectory counts once, as in the
+    sequential filter, however often the sweeps evaluated it."""
+    params = default_vehicle()
+    coefs = AnalyticCoefficientSet(params)
+    log = noisy.slice(0.0, 1.5)
+    probe = network_model(params, coefs)
+    with torch.no_grad():
+        aux = probe.evaluate(
+            torch.as_tensor(log.state_true), torch.as_tensor(log.controls), torch.zeros(3)
+        )[2]
+    # A box that half the flight leaves, so the counts are not trivially zero.
+    coefs.box = {
+        "alpha": (float(aux["alpha"].median()), np.pi / 2),
+        "k": (0.0, 2.0),
+        "gamma": (-0.5, float(aux["gamma"].median())),
+    }
+    counts = {}
+    for solver in ("sequential", "parallel"):
+        model = network_model(params, coefs)
+        est = KalmanBucyFilter(model, EKFConfig(state_sigma=PAPER_STATE_SIGMA, solver=solver))
+        with pytest.warns(RuntimeWarning, match="outside the training box"):
+            (e,) = est.estimate_batch(stack_logs(log, "state", "state"))
+        counts[solver] = (e.diagnostics["envelope_outside"], model.loads.envelope.total)
+    assert counts["sequential"][0]["alpha"] > 0 and counts["sequential"][0]["gamma"] > 0
+    assert counts["parallel"] == counts["sequential"]
+
+
+def test_solver_config():
+    cfg = _yaml("estimator/ekf.yaml")
+    parsed = EKFConfig.from_config(cfg, PAPER_STATE_SIGMA)
+    assert parsed.solver == "parallel"
+    assert parsed.window == cfg["window_samples"] and parsed.tol == cfg["tol"]
+    assert EKFConfig(state_sigma=PAPER_STATE_SIGMA).solver == "parallel"
+    with pytest.raises(ConfigError, match="estimator.solver"):
+        EKFConfig.from_config({**cfg, "solver": "rk45"}, PAPER_STATE_SIGMA)
+    with pytest.raises(ConfigError, match="estimator.window_samples"):
+        EKFConfig.from_config({**cfg, "window_samples": 0}, PAPER_STATE_SIGMA)
+    with pytest.raises(ConfigError, match="estimator.tol"):
+        EKFConfig.from_config({**cfg, "tol": -1.0}, PAPER_STATE_SIGMA)

@@ -1,0 +1,62 @@
+"""The shipped networks in checkpoints/: what the estimators load by default."""
+
+import math
+
+import pytest
+import torch
+
+from rotorwind.paths import CHECKPOINT_DIR
+from rotorwind.surrogate.data import Analytic
+from rotorwind.surrogate.export import load_coefficient_set
+from rotorwind.vehicle.params import default_vehicle
+
+pytestmark = pytest.mark.skipif(not (CHECKPOINT_DIR / "manifest.json").exists(),
+                                reason="no exported networks in checkpoints/ yet")
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return load_coefficient_set()  # default folder and default vehicle: digest checked
+
+
+def _box_grid(box, second, n=101):
+    a = torch.linspace(*box["alpha"], n, dtype=torch.float64)
+    b = torch.linspace(*box[second], n, dtype=torch.float64)
+    A, B = torch.meshgrid(a, b, indexing="ij")
+    return A.reshape(-1).clone().requires_grad_(), B.reshape(-1).clone().requires_grad_()
+
+
+@pytest.mark.parametrize("group, second", [("shroud", "k"), ("rotor", "gamma")])
+def test_outputs_and_input_gradients_are_finite_over_the_whole_box(shipped, group, second):
+    a, b = _box_grid(shipped.box, second)
+    y = getattr(shipped, group)(a, b)
+    assert y.shape == (a.numel(), 6) and bool(torch.isfinite(y).all())
+    for i in range(6):
+        ga, gb = torch.autograd.grad(y[:, i].sum(), (a, b), retain_graph=True)
+        assert bool(torch.isfinite(ga).all() and torch.isfinite(gb).all())
+
+
+def test_shipped_networks_meet_the_target_on_fresh_points(shipped):
+    """A quick spot check (verify_surrogates.py does the full one)."""
+    P = default_vehicle()
+    an = Analytic(P, shipped.controls_ref.tolist())
+    gen = torch.Generator().manual_seed(987)
+    for group, second in (("shroud", "k"), ("rotor", "gamma")):
+        lo = torch.tensor([shipped.box["alpha"][0], shipped.box[second][0]], dtype=torch.float64)
+        hi = torch.tensor([shipped.box["alpha"][1], shipped.box[second][1]], dtype=torch.float64)
+        x = lo + torch.rand(20000, 2, generator=gen, dtype=torch.float64) * (hi - lo)
+        y = an(group, x)
+        with torch.no_grad():
+            y_nn = getattr(shipped, group)(x[:, 0], x[:, 1])
+        for i in range(6):
+            vmax = float(y[:, i].abs().max())
+            err = float((y_nn[:, i] - y[:, i]).abs().max())
+            if vmax == 0.0:
+                assert float(y_nn[:, i].abs().max()) == 0.0
+            else:
+                assert 100 * err / vmax < 1.0
+
+
+def test_manifest_records_errors_below_target(shipped):
+    for name, pct in shipped.max_errors.items():
+        assert pct is not None and math.isfinite(pct) and pct < 1.0, name
