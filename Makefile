@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
 
 evaluate: $(STAMP)
 	$(BIN)/python scripts/evaluate.py hydra.run.dir=$(RUN)

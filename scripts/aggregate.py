@@ -1,5 +1,9 @@
 """Aggregate a Monte-Carlo sweep: python scripts/aggregate.py sweep_dir=multirun/evaluate/<time>"""
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import hydra
 
 from rotorwind.tasks.common import output_dir, report_errors

@@ -1,5 +1,9 @@
 """Benchmark: python scripts/bench.py hydra.run.dir=DIR  (prints the figures, writes bench.json)"""
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import hydra
 
 from rotorwind.tasks.common import output_dir, report_errors, setup_torch

@@ -1,5 +1,9 @@
 """Summarise a claim sweep: python scripts/claims.py claim=amax|refresh sweep_dir=DIR"""
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import hydra
 
 from rotorwind.tasks.common import output_dir, report_errors

@@ -1,5 +1,9 @@
 """Sensor-dropout study: python scripts/dropout.py [gap_s=[24.5,25.5]]"""
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import hydra
 
 from rotorwind.tasks.common import output_dir, report_errors, setup_torch

@@ -1,5 +1,9 @@
 """Estimate the wind of a flight log: python scripts/estimate.py log=PATH estimator=vt|ekf"""
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import hydra
 
 from rotorwind.tasks.common import output_dir, report_errors, setup_torch

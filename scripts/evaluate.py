@@ -1,5 +1,9 @@
 """The five-case evaluation: python scripts/evaluate.py hydra.run.dir=DIR"""
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import hydra
 
 from rotorwind.tasks.common import output_dir, report_errors, setup_torch

@@ -5,6 +5,10 @@
     python scripts/train.py -m optimizer.phases.lbfgs_l4.epochs=500,1250 export_dir=/tmp/sweep
 """
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import json
 import sys
 

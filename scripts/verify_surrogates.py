@@ -4,6 +4,10 @@
     python scripts/verify_surrogates.py checkpoints=runs/train/X/export
 """
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import sys
 
 import hydra

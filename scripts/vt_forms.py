@@ -1,5 +1,9 @@
 """Compare the VT co-state forms on the case-1 step: python scripts/vt_forms.py"""
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: BLAS threads only add sync cost
+
 import hydra
 
 from rotorwind.tasks.common import output_dir, report_errors, setup_torch

@@ -7,7 +7,7 @@ costate: leaky            # literal | leaky | algebraic (MODELING.md s.9); chose
 leak_time_s: 0.2          # s, leak time constant of the leaky co-state; assumed, chosen on the case-1 step (docs/estimators.md)
 algebraic_gain: 0.01      # lam = gain * G for the algebraic form; assumed
 solver: parallel          # parallel (Newton waveform relaxation, same result) | sequential
-window_samples: 100       # samples per parallel-solver window; assumed (speed only)
+window_samples: 400       # samples per parallel-solver window; assumed (speed only: 100 -> 1.5 s, 400 -> 1.0 s on case 3)
 tol_mps: 1.0e-11          # m/s, parallel-solver convergence; assumed (speed only)
 max_sweeps: 30            # parallel-solver sweeps per window before giving up; assumed
 use_true_state: ${sensors.vt_uses_true_state}  # paper: all states observable exactly for the VT

@@ -89,6 +89,7 @@ class Batch:
     controls: torch.Tensor  # (B, N, 4)
     meas: torch.Tensor  # (B, N, m) the measurement each estimator fits
     valid: torch.Tensor  # (B, N) bool: all of the sample's inputs finite
+    x0: torch.Tensor | None = None  # (B, 12) known initial state (EKF: x_e(0) = x(0)), if any
 
 
 def _field(log: FlightLog, name: str) -> np.ndarray:
@@ -98,7 +99,13 @@ def _field(log: FlightLog, name: str) -> np.ndarray:
     return value
 
 
-def stack_logs(logs, state_field: str, meas_field: str, max_step_jitter: float = 1e-6) -> Batch:
+def stack_logs(
+    logs,
+    state_field: str,
+    meas_field: str,
+    max_step_jitter: float = 1e-6,
+    initial_field: str | None = None,
+) -> Batch:
     """Validate and stack logs; the time axis must be uniform and shared by all of them."""
     if isinstance(logs, FlightLog):
         logs = [logs]
@@ -131,7 +138,10 @@ def stack_logs(logs, state_field: str, meas_field: str, max_step_jitter: float =
         & torch.isfinite(controls).all(-1)
         & torch.isfinite(meas).all(-1)
     )
-    return Batch(t.copy(), dt, state, controls, meas, valid)
+    x0 = None
+    if initial_field is not None and all(getattr(lg, initial_field) is not None for lg in logs):
+        x0 = cat(initial_field)[:, 0]
+    return Batch(t.copy(), dt, state, controls, meas, valid, x0)
 
 
 def hold_last(x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:

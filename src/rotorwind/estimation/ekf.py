@@ -73,6 +73,7 @@ class EKFConfig:
     rate_ref_factor: float = 0.01  # rate reference = factor * V_f / D (as the LQR)
     jacobian: str = "autograd"
     measurement_intensity: str = "sigma2_dt"
+    initial_state: str = "truth"  # truth (paper: x_e(0) = x(0), when the log has it) | measurement
     solver: str = "parallel"
     window: int = 1000  # samples in the sliding window of the parallel solver
     tol: float = 1e-11  # sweep convergence: state change / max(1, |state|), parallel solver
@@ -108,11 +109,19 @@ class EKFConfig:
             rate_ref_factor=C.positive(cfg, "rate_ref_factor", prefix),
             jacobian=jac,
             measurement_intensity=intensity,
+            initial_state=_choice(cfg, "initial_state", ("truth", "measurement"), prefix),
             solver=solver,
             window=int(C.number(cfg, "window_samples", prefix, lo=1)),
             tol=C.positive(cfg, "tol", prefix),
             max_sweeps=int(C.number(cfg, "max_sweeps", prefix, lo=1)),
         )
+
+
+def _choice(cfg, key, allowed, prefix):
+    value = str(C.get(cfg, key, prefix))
+    if value not in allowed:
+        raise ConfigError(prefix + key, f"unknown {value!r}; one of {allowed}")
+    return value
 
 
 def kalman_bucy_gain(A, C, Q, R):
@@ -122,6 +131,12 @@ def kalman_bucy_gain(A, C, Q, R):
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise RotorwindError(f"EKF: Riccati equation has no stabilising solution ({exc})") from exc
     return P @ C.T @ np.linalg.inv(R), P
+
+
+def _initial_state(b: Batch, z: torch.Tensor) -> torch.Tensor:
+    """x_e(0) = x(0) (paper): the log's known initial state when the batch carries one (a
+    simulated flight starts from its trim), else the first valid measurement."""
+    return b.x0 if b.x0 is not None else z[:, 0]
 
 
 class KalmanBucyFilter:
@@ -255,7 +270,7 @@ class KalmanBucyFilter:
         B, N = b.valid.shape
         valid = b.valid.to(torch.float64).unsqueeze(-1)
         dt = b.dt
-        xe = z[:, 0].clone()  # x_e(0) = x(0) (first valid measurement)
+        xe = _initial_state(b, z).clone()  # x_e(0) = x(0)
         we = torch.zeros(B, 3, dtype=torch.float64)
         K = torch.zeros(B, 15, 12, dtype=torch.float64)
         Pww = np.zeros((B, 3, 3))
@@ -510,7 +525,7 @@ class _Relaxation:
         self.innov = np.zeros((B, N))
         self.refreshes = np.zeros(B, dtype=int)
         self.sweeps = self.newton_steps = self.riccati_solves = 0
-        s0 = np.concatenate([self.z[:, 0], np.zeros((B, 3))], 1)
+        s0 = np.concatenate([_initial_state(b, z).numpy(), np.zeros((B, 3))], 1)
         # The initial design (not a refresh)
         self.gain = [self._exact_gain(s, c) for s, c in zip(s0, self.u[:, 0], strict=True)]
         for i, g in enumerate(self.gain):

@@ -45,7 +45,8 @@ def batch_for(estimator, logs):
     if estimator.name == "vt":
         truth = estimator.cfg.use_true_state and all(lg.state_true is not None for lg in logs)
         return stack_logs(logs, "state_true" if truth else "state", "accel")
-    return stack_logs(logs, "state", "state")
+    initial = "state_true" if estimator.cfg.initial_state == "truth" else None
+    return stack_logs(logs, "state", "state", initial_field=initial)
 
 
 def estimate(estimator, logs):

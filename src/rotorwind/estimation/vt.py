@@ -39,6 +39,7 @@ import torch
 from .. import config as C
 from ..errors import ConfigError, RotorwindError
 from .base import Batch, WindEstimate, hold_last
+from .nn_model import wind_jacobian
 
 COSTATES = ("literal", "leaky", "algebraic")
 METRICS = ("gradient", "gauss_newton")
@@ -105,6 +106,31 @@ def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
     return scale * lam
 
 
+def _recursion_one(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
+    """`VariationalEstimator._recursion` for a single flight on Python floats: the same
+    arithmetic without numpy's ~1 us per call on 3-vectors (the batched-vs-single test checks
+    the two paths against each other)."""
+    G, M, wb, ok = G.tolist(), M.tolist(), w_bar.tolist(), ok.tolist()
+    l0, l1, l2 = (float(v) for v in lam)
+    w0, w1, w2 = (float(v) for v in w)
+    traj = []
+    for n in range(len(G)):
+        traj.append((w0, w1, w2))
+        if not ok[n]:
+            continue
+        d0, d1, d2 = w0 - wb[n][0], w1 - wb[n][1], w2 - wb[n][2]
+        m, g = M[n], G[n]
+        l0 = rho * l0 + beta * (g[0] + m[0][0] * d0 + m[0][1] * d1 + m[0][2] * d2)
+        l1 = rho * l1 + beta * (g[1] + m[1][0] * d0 + m[1][1] * d1 + m[1][2] * d2)
+        l2 = rho * l2 + beta * (g[2] + m[2][0] * d0 + m[2][1] * d1 + m[2][2] * d2)
+        norm = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+        if norm > 0:
+            k = dt * a_max * math.tanh(norm) / norm
+            w0, w1, w2 = w0 + k * l0, w1 + k * l1, w2 + k * l2
+    end = (np.array([[l0, l1, l2]]), np.array([[w0, w1, w2]]))
+    return np.array(traj)[None], end[0], end[1]
+
+
 class VariationalEstimator:
     """VT wind estimator over a network (or analytic) vehicle model."""
 
@@ -132,22 +158,31 @@ class VariationalEstimator:
             M = -self.r_inv * J.transpose(-1, -2) @ J
         return G.detach(), M, resid
 
-    def _forcing(self, x, u, z, w, need_jacobian: bool):
+    def _preconditioner(self, x, u):
+        """(K0^-1 for the gauss_newton metric) K0 = J0^T R^-1 J0 with J0 = dg/dw at zero wind:
+        a function of the data alone, so both solvers use the same metric (None: gradient)."""
+        if self.cfg.metric != "gauss_newton":
+            return None
+        _, J = wind_jacobian(self.model, x, u, torch.zeros(*x.shape[:-1], 3, dtype=x.dtype))
+        return torch.linalg.inv(self.r_inv * J.transpose(-1, -2) @ J)
+
+    def _forcing(self, x, u, z, w, P, need_jacobian: bool):
         """The co-state's forcing F and its linearisation dF/dw (None unless asked).
 
         gradient:     F = G = J^T R^-1 r (one VJP), dF/dw ~ M = -J^T R^-1 J;
-        gauss_newton: F = kappa K^-1 G with K = J^T R^-1 J, i.e. kappa times the wind error
-                      that explains the residual, dF/dw ~ -kappa I.  Every direction of the wind
-                      then converges at one rate; the gradient form moves each direction at a
-                      speed proportional to its information, which couples u_g into a w_g step.
+        gauss_newton: F = kappa K0^-1 G, kappa times the wind error that explains the
+                      residual, dF/dw ~ -kappa I.  Every direction of the wind then converges at
+                      one rate; the gradient form moves each direction at a speed proportional
+                      to its information, which drags u_g along in a w_g step.
         """
-        gn = self.cfg.metric == "gauss_newton"
-        G, M, r = self._gradient(x, u, z, w, need_jacobian or gn)
-        if not gn:
+        G, M, r = self._gradient(x, u, z, w, need_jacobian and P is None)
+        if P is None:
             return G.numpy(), None if M is None else M.numpy(), r
-        F = self.cfg.gauss_newton_gain * torch.linalg.solve(-M, G.unsqueeze(-1)).squeeze(-1)
-        dF = -self.cfg.gauss_newton_gain * torch.eye(3, dtype=F.dtype).expand(M.shape)
-        return F.numpy(), dF.numpy(), r
+        F = self.cfg.gauss_newton_gain * (P @ G.unsqueeze(-1)).squeeze(-1)
+        dF = None
+        if need_jacobian:
+            dF = -self.cfg.gauss_newton_gain * np.broadcast_to(np.eye(3), P.shape).copy()
+        return F.numpy(), dF, r
 
     # -- solvers -------------------------------------------------------------------------------
     def _sequential(self, b: Batch, x, u, z):
@@ -160,7 +195,8 @@ class VariationalEstimator:
         valid = b.valid.numpy()
         for n in range(N):
             out[:, n] = w
-            G, _, r = self._forcing(x[:, n], u[:, n], z[:, n], torch.from_numpy(w), False)
+            P = self._preconditioner(x[:, n], u[:, n])
+            G, _, r = self._forcing(x[:, n], u[:, n], z[:, n], torch.from_numpy(w), P, False)
             rnorm[:, n] = r.norm(dim=-1).numpy()
             ok = valid[:, n : n + 1]
             lam_new = rho * lam + beta * G
@@ -180,10 +216,10 @@ class VariationalEstimator:
             n1 = min(n0 + W, N)
             xs, us, zs, ok = x[:, n0:n1], u[:, n0:n1], z[:, n0:n1], valid[:, n0:n1, None]
             w_bar = np.repeat(w[:, None], n1 - n0, axis=1)  # guess: hold the last estimate
-            M = None
+            M, P = None, self._preconditioner(xs, us)
             for _ in range(self.cfg.max_sweeps):
-                G, M_new, r = self._forcing(xs, us, zs, torch.from_numpy(w_bar), M is None)
-                if M is None or self.cfg.metric == "gauss_newton":
+                G, M_new, r = self._forcing(xs, us, zs, torch.from_numpy(w_bar), P, M is None)
+                if M is None:
                     M = M_new
                 traj, lam_end, w_end = self._recursion(
                     G, M, w_bar, ok, lam, w, rho, beta, dt, a_max
@@ -208,6 +244,10 @@ class VariationalEstimator:
     @staticmethod
     def _recursion(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
         """The 3-D recursion over one window with G linearised about w_bar; (B, W, 3) arrays."""
+        if w_bar.shape[0] == 1:
+            return _recursion_one(
+                G[0], M[0], w_bar[0], ok[0, :, 0], lam[0], w[0], rho, beta, dt, a_max
+            )
         traj = np.empty_like(w_bar)
         for n in range(w_bar.shape[1]):
             traj[:, n] = w

@@ -46,8 +46,14 @@ GROUP_INPUTS = {"shroud": ("alpha", "k"), "rotor": ("alpha", "gamma")}
 NAMES = SHROUD_NAMES + ROTOR_NAMES  # network order in every stacked tensor
 GROUP_SLICE = {"shroud": slice(0, 6), "rotor": slice(6, 12)}
 SPLITS = ("train", "val", "test", "grid")
-_SEED_CODE = {("train", "shroud"): 1, ("train", "rotor"): 2, ("val", "shroud"): 3,
-              ("val", "rotor"): 4, ("test", "shroud"): 5, ("test", "rotor"): 6}
+_SEED_CODE = {
+    ("train", "shroud"): 1,
+    ("train", "rotor"): 2,
+    ("val", "shroud"): 3,
+    ("val", "rotor"): 4,
+    ("test", "shroud"): 5,
+    ("test", "rotor"): 6,
+}
 
 
 @dataclass(frozen=True)
@@ -64,8 +70,10 @@ class NearOp:
         if not k[0] < k[1]:
             raise ConfigError(f"{prefix}k", f"expected lo < hi, got {list(k)}")
         return cls(
-            alpha_halfwidth=C.number(cfg, "alpha_halfwidth_deg", prefix, lo=0.0, hi=90.0,
-                                     strict_lo=True) * DEG,
+            alpha_halfwidth=C.number(
+                cfg, "alpha_halfwidth_deg", prefix, lo=0.0, hi=90.0, strict_lo=True
+            )
+            * DEG,
             k=k,
             gamma_halfwidth=C.number(cfg, "gamma_halfwidth", prefix, lo=0.0, strict_lo=True),
         )
@@ -114,8 +122,9 @@ class DataSpec:
             box=box,
             ref_speed=C.positive(ref, "speed_mps", rp),
             ref_altitude=C.number(ref, "altitude_m", rp, lo=0.0),
-            derivative_step=C.number(cfg, "derivative_step", prefix, lo=0.0, hi=1e-2,
-                                     strict_lo=True),
+            derivative_step=C.number(
+                cfg, "derivative_step", prefix, lo=0.0, hi=1e-2, strict_lo=True
+            ),
             zero_tol=C.number(cfg, "zero_tol", prefix, lo=0.0),
             convergence_check=check,
             near_op=NearOp.from_config(C.get(cfg, "near_op", prefix), f"{prefix}near_op."),
@@ -296,16 +305,21 @@ def build_data(P: VehicleParams, spec: DataSpec, op: OperatingPoint | None = Non
     # The zero-by-symmetry rule must hold on every split, or the coefficient is not zero.
     for name, s in splits.items():
         if name != "train" and bool((s.y[zero].abs().amax(1) >= max(spec.zero_tol, 1e-300)).any()):
-            raise ConfigError("data.zero_tol", f"a coefficient zero on the training set is not "
-                                               f"zero on the {name} set; lower zero_tol")
+            raise ConfigError(
+                "data.zero_tol",
+                f"a coefficient zero on the training set is not "
+                f"zero on the {name} set; lower zero_tol",
+            )
     std = torch.where(zero, 0.0, y.std(1))
     mean = torch.where(zero, 0.0, y.mean(1))
     std = torch.where(~zero & (std == 0), 1.0, std)
     boxes = {g: spec.group_box(g) for g in GROUPS}
-    in_lo = torch.tensor([[b[0][0], b[1][0]] for g in GROUPS for b in [boxes[g]] * 6],
-                         dtype=torch.float64)
-    in_hi = torch.tensor([[b[0][1], b[1][1]] for g in GROUPS for b in [boxes[g]] * 6],
-                         dtype=torch.float64)
+    in_lo = torch.tensor(
+        [[b[0][0], b[1][0]] for g in GROUPS for b in [boxes[g]] * 6], dtype=torch.float64
+    )
+    in_hi = torch.tensor(
+        [[b[0][1], b[1][1]] for g in GROUPS for b in [boxes[g]] * 6], dtype=torch.float64
+    )
     return SurrogateData(
         spec=spec,
         vehicle_digest=P.digest(),

@@ -114,8 +114,14 @@ def expected_shapes(hidden) -> dict:
     return shapes
 
 
-def export_networks(net: StackedMLP, data, out_dir, metrics: dict | None = None,
-                    training: dict | None = None, params: VehicleParams | None = None) -> Path:
+def export_networks(
+    net: StackedMLP,
+    data,
+    out_dir,
+    metrics: dict | None = None,
+    training: dict | None = None,
+    params: VehicleParams | None = None,
+) -> Path:
     """Write the twelve networks (shroud 0-5, rotor 6-11 of `net`) and the manifest.
 
     data: the `SurrogateData` they were trained on (normalisation, boxes, derivatives, digest).
@@ -135,8 +141,14 @@ def export_networks(net: StackedMLP, data, out_dir, metrics: dict | None = None,
     tensors["rotor.control_derivatives"] = der.rotor_control
     tensors["shroud.rate_derivatives"] = der.shroud_rate
     tensors = {k: v.detach().to(torch.float64).contiguous().clone() for k, v in tensors.items()}
-    blob = save(tensors, metadata={"format": FORMAT, "format_version": str(FORMAT_VERSION),
-                                   "vehicle_digest": data.vehicle_digest})
+    blob = save(
+        tensors,
+        metadata={
+            "format": FORMAT,
+            "format_version": str(FORMAT_VERSION),
+            "vehicle_digest": data.vehicle_digest,
+        },
+    )
     sha = hashlib.sha256(blob).hexdigest()
     weights = out_dir / f"surrogates_{sha[:12]}.safetensors"
     _atomic_write_bytes(weights, blob)
@@ -164,20 +176,29 @@ def export_networks(net: StackedMLP, data, out_dir, metrics: dict | None = None,
             "input_normalization": "x_n = 2 (x - lo) / (hi - lo) - 1 over input_range",
             "output_normalization": "y = out_mean + out_std * z",
             "coefficients": coeffs,
-            "rate_derivative_inputs": list(ROTOR_RATE_INPUTS if g == "rotor" else SHROUD_RATE_INPUTS),
+            "rate_derivative_inputs": list(
+                ROTOR_RATE_INPUTS if g == "rotor" else SHROUD_RATE_INPUTS
+            ),
             "rate_derivatives": (der.rotor_rate if g == "rotor" else der.shroud_rate).tolist(),
         }
-    groups["rotor"].update({
-        "reference_point": {"speed_mps": op.speed, "altitude_m": op.altitude, "alpha": op.alpha,
-                            "gamma": op.gamma, "controls": list(op.controls),
-                            "description": "level trim of the analytic model"},
-        "controls_ref": der.controls_ref.tolist(),
-        "control_inputs": list(CONTROL_INPUTS),
-        "control_derivatives": der.rotor_control.tolist(),
-        "derivative_step": data.spec.derivative_step,
-        "derivatives_note": "constant, by centred differences of the analytic rotor model at "
-                            "the reference point (step %g)" % data.spec.derivative_step,
-    })
+    groups["rotor"].update(
+        {
+            "reference_point": {
+                "speed_mps": op.speed,
+                "altitude_m": op.altitude,
+                "alpha": op.alpha,
+                "gamma": op.gamma,
+                "controls": list(op.controls),
+                "description": "level trim of the analytic model",
+            },
+            "controls_ref": der.controls_ref.tolist(),
+            "control_inputs": list(CONTROL_INPUTS),
+            "control_derivatives": der.rotor_control.tolist(),
+            "derivative_step": data.spec.derivative_step,
+            "derivatives_note": "constant, by centred differences of the analytic rotor model at "
+            "the reference point (step %g)" % data.spec.derivative_step,
+        }
+    )
     groups["shroud"]["derivatives_note"] = (
         "the stand-in shroud model's rate derivatives do not depend on (alpha, k): this matrix "
         "is exact over the whole box"
@@ -190,8 +211,14 @@ def export_networks(net: StackedMLP, data, out_dir, metrics: dict | None = None,
         "weights_sha256": sha,
         "vehicle_digest": data.vehicle_digest,
         "vehicle_params": asdict(params) if params is not None else None,
-        "architecture": {"inputs": N_INPUTS, "hidden": list(net.hidden), "activation": "tanh",
-                         "output": "linear", "networks": 12, "dtype": "float64"},
+        "architecture": {
+            "inputs": N_INPUTS,
+            "hidden": list(net.hidden),
+            "activation": "tanh",
+            "output": "linear",
+            "networks": 12,
+            "dtype": "float64",
+        },
         "box": {k: list(v) for k, v in box.items()},
         "gamma_convention": GAMMA_CONVENTION,
         "zero_rule": ZERO_RULE,
@@ -232,12 +259,17 @@ class NetworkCoefficientSet:
             self._groups[g] = (
                 [tensors[f"{g}.w{i}"] for i in range(n_layers)],
                 [tensors[f"{g}.b{i}"] for i in range(n_layers)],
-                tensors[f"{g}.in_lo"], tensors[f"{g}.in_hi"],
-                tensors[f"{g}.out_mean"], tensors[f"{g}.out_std"],
+                tensors[f"{g}.in_lo"],
+                tensors[f"{g}.in_hi"],
+                tensors[f"{g}.out_mean"],
+                tensors[f"{g}.out_std"],
             )
         self.names = {g: NAMES[g] for g in GROUPS}
-        self.max_errors = {c["name"]: c.get("max_err_pct") for g in GROUPS
-                           for c in manifest["groups"][g]["coefficients"]}
+        self.max_errors = {
+            c["name"]: c.get("max_err_pct")
+            for g in GROUPS
+            for c in manifest["groups"][g]["coefficients"]
+        }
 
     def _evaluate(self, group, a, b):
         a = torch.as_tensor(a, dtype=torch.float64)
@@ -287,8 +319,11 @@ def load_coefficient_set(path=None, params: VehicleParams | None = None) -> Netw
     path = Path(CHECKPOINT_DIR if path is None else path)
     mpath = path / MANIFEST if path.is_dir() else path
     if not mpath.is_file():
-        _fail(mpath, "missing (no manifest.json there); train and export with "
-                     "`python scripts/train.py` or pass the checkpoint folder")
+        _fail(
+            mpath,
+            "missing (no manifest.json there); train and export with "
+            "`python scripts/train.py` or pass the checkpoint folder",
+        )
     try:
         manifest = json.loads(mpath.read_text())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -296,8 +331,11 @@ def load_coefficient_set(path=None, params: VehicleParams | None = None) -> Netw
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         _fail(mpath, f"not a {FORMAT} manifest")
     if manifest.get("format_version") != FORMAT_VERSION:
-        _fail(mpath, f"format_version {manifest.get('format_version')!r} is not the supported "
-                     f"{FORMAT_VERSION}; re-export with this version of rotorwind")
+        _fail(
+            mpath,
+            f"format_version {manifest.get('format_version')!r} is not the supported "
+            f"{FORMAT_VERSION}; re-export with this version of rotorwind",
+        )
     try:
         hidden = [int(h) for h in manifest["architecture"]["hidden"]]
         wfile = mpath.parent / manifest["weights_file"]
@@ -309,14 +347,20 @@ def load_coefficient_set(path=None, params: VehicleParams | None = None) -> Netw
         _fail(mpath, f"the manifest lacks a required entry: {exc!r}")
     P = params if params is not None else default_vehicle()
     if digest != P.digest():
-        _fail(mpath, f"vehicle parameter mismatch: the networks were trained for vehicle digest "
-                     f"{digest}, the vehicle given has digest {P.digest()}; retrain with "
-                     "`python scripts/train.py` for these parameters")
+        _fail(
+            mpath,
+            f"vehicle parameter mismatch: the networks were trained for vehicle digest "
+            f"{digest}, the vehicle given has digest {P.digest()}; retrain with "
+            "`python scripts/train.py` for these parameters",
+        )
     if not wfile.is_file():
         _fail(mpath, f"the weights file {wfile.name} is missing")
     if _sha256(wfile) != sha:
-        _fail(wfile, "SHA-256 mismatch with the manifest: the weights file is corrupt or was "
-                     "modified after export")
+        _fail(
+            wfile,
+            "SHA-256 mismatch with the manifest: the weights file is corrupt or was "
+            "modified after export",
+        )
     blob = wfile.read_bytes()
     try:
         tensors = st_load(blob)
@@ -341,10 +385,14 @@ def load_coefficient_set(path=None, params: VehicleParams | None = None) -> Netw
         lo, hi = tensors[f"{g}.in_lo"][:, 0, :], tensors[f"{g}.in_hi"][:, 0, :]
         for j, inp in enumerate(INPUTS[g]):
             rng = torch.tensor(box[inp], dtype=torch.float64)
-            if not (torch.equal(lo[:, j], rng[0].expand(6)) and
-                    torch.equal(hi[:, j], rng[1].expand(6))):
-                _fail(mpath, f"{g} input range of {inp} in the manifest does not match the "
-                             "weights file's normalisation")
+            if not (
+                torch.equal(lo[:, j], rng[0].expand(6)) and torch.equal(hi[:, j], rng[1].expand(6))
+            ):
+                _fail(
+                    mpath,
+                    f"{g} input range of {inp} in the manifest does not match the "
+                    "weights file's normalisation",
+                )
         for c, std in zip(groups[g]["coefficients"], tensors[f"{g}.out_std"][:, 0], strict=True):
             if bool(c.get("zero_by_symmetry")) != bool(std == 0):
                 _fail(mpath, f"{c['name']}: zero_by_symmetry disagrees with out_std = {float(std)}")

@@ -32,8 +32,13 @@ def slice_figure(group, names, second, alpha, seconds, analytic_fn, network_fn):
             color = cmap(j / max(len(seconds) - 1, 1))
             for i, ax in enumerate(axes.flat):
                 deg = alpha * (180.0 / math.pi)
-                ax.plot(deg, ya[:, i], color=color, lw=1.5,
-                        label=f"{SECOND_LABEL.get(second, second)}={s:.3g}")
+                ax.plot(
+                    deg,
+                    ya[:, i],
+                    color=color,
+                    lw=1.5,
+                    label=f"{SECOND_LABEL.get(second, second)}={s:.3g}",
+                )
                 ax.plot(deg, yn[:, i], color=color, lw=1.0, ls="--")
     for i, ax in enumerate(axes.flat):
         ax.set_title(names[i])

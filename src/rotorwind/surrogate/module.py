@@ -46,8 +46,12 @@ class Phase:
     make_scheduler: Callable | None = None  # optimizer -> LR scheduler, stepped once per epoch
 
     def describe(self) -> dict:
-        return {"name": self.name, "epochs": self.epochs, "loss_power": self.loss_power,
-                "batch_size": self.batch_size}
+        return {
+            "name": self.name,
+            "epochs": self.epochs,
+            "loss_power": self.loss_power,
+            "batch_size": self.batch_size,
+        }
 
 
 class _Single(Dataset):
@@ -95,16 +99,31 @@ def group_forward(net: StackedMLP, group: str, x: torch.Tensor) -> torch.Tensor:
     """The six networks of `group` on physical inputs x (n, 2) -> (n, 6)."""
     s = GROUP_SLICE[group]
     xs = x.unsqueeze(0).expand(6, -1, -1)
-    out = stacked_forward(xs, [w[s] for w in net.weights], [b[s] for b in net.biases],
-                          net.in_lo[s], net.in_hi[s], net.out_mean[s], net.out_std[s])
+    out = stacked_forward(
+        xs,
+        [w[s] for w in net.weights],
+        [b[s] for b in net.biases],
+        net.in_lo[s],
+        net.in_hi[s],
+        net.out_mean[s],
+        net.out_std[s],
+    )
     return out.T
 
 
 class SurrogateModule(L.LightningModule):
     """Twelve stacked 2-20-20-1 tanh networks trained in phases (see module docstring)."""
 
-    def __init__(self, names, active, hidden=(20, 20), phases=(), seed: int = 0,
-                 chunk_size: int = 10000, figure_every_n_epochs: int = 0):
+    def __init__(
+        self,
+        names,
+        active,
+        hidden=(20, 20),
+        phases=(),
+        seed: int = 0,
+        chunk_size: int = 10000,
+        figure_every_n_epochs: int = 0,
+    ):
         super().__init__()
         self.automatic_optimization = False
         self.names = tuple(names)
@@ -113,16 +132,22 @@ class SurrogateModule(L.LightningModule):
         self.chunk_size = int(chunk_size)
         self.figure_every_n_epochs = int(figure_every_n_epochs)
         self.save_hyperparameters(
-            {"names": list(self.names), "active": [int(i) for i in active],
-             "hidden": [int(h) for h in hidden], "seed": self.seed, "chunk_size": self.chunk_size,
-             "phases": [p.describe() for p in self.phases]},
+            {
+                "names": list(self.names),
+                "active": [int(i) for i in active],
+                "hidden": [int(h) for h in hidden],
+                "seed": self.seed,
+                "chunk_size": self.chunk_size,
+                "phases": [p.describe() for p in self.phases],
+            },
             logger=False,
         )
         gen = torch.Generator().manual_seed(self.seed)
         self.net = StackedMLP(len(self.names), hidden, generator=gen)
         self.register_buffer("active_idx", torch.as_tensor(list(active), dtype=torch.long))
-        self.register_buffer("best_err", torch.full((len(self.names),), math.inf,
-                                                    dtype=torch.float64))
+        self.register_buffer(
+            "best_err", torch.full((len(self.names),), math.inf, dtype=torch.float64)
+        )
         self.register_buffer("best_theta", self.net.flat_parameters().clone())
         ends, e = [], 0
         for p in self.phases:
@@ -183,8 +208,9 @@ class SurrogateModule(L.LightningModule):
         n = z.shape[1]
         full = len(self.names)
         if ph.batch_size is None:
-            chunks = list(zip(xn.split(self.chunk_size, 1), z.split(self.chunk_size, 1),
-                              strict=True))
+            chunks = list(
+                zip(xn.split(self.chunk_size, 1), z.split(self.chunk_size, 1), strict=True)
+            )
 
             def closure():
                 total = xn.new_zeros(idx.numel())
@@ -215,8 +241,12 @@ class SurrogateModule(L.LightningModule):
                 d = self.net.raw(xn, idx) - z
                 self._log_metrics("train", (d * d).mean(1), d.abs().amax(1) * pct)
                 self.log("train/phase", float(i), on_step=False, on_epoch=True)
-                self.log("train/lr", float(opt.param_groups[0].get("lr", 0.0)), on_step=False,
-                         on_epoch=True)
+                self.log(
+                    "train/lr",
+                    float(opt.param_groups[0].get("lr", 0.0)),
+                    on_step=False,
+                    on_epoch=True,
+                )
 
     def _is_val_epoch(self) -> bool:
         every = getattr(self.trainer, "check_val_every_n_epoch", 1) or 1
@@ -243,13 +273,20 @@ class SurrogateModule(L.LightningModule):
                 self.best_err[k] = err[better]
                 self.best_theta[k] = self.net.flat_parameters()[k]
         best = self.best_err[idx]
-        self.log("val/best_max_err_pct", best.max() if bool(torch.isfinite(best).all())
-                 else err.max(), on_step=False, on_epoch=True)
+        self.log(
+            "val/best_max_err_pct",
+            best.max() if bool(torch.isfinite(best).all()) else err.max(),
+            on_step=False,
+            on_epoch=True,
+        )
 
     def on_validation_epoch_end(self):
         e = self.current_epoch + 1
-        if (self.figure_every_n_epochs > 0 and e % self.figure_every_n_epochs == 0
-                and not self.trainer.sanity_checking):
+        if (
+            self.figure_every_n_epochs > 0
+            and e % self.figure_every_n_epochs == 0
+            and not self.trainer.sanity_checking
+        ):
             log_figures(self.logger, self.trainer.datamodule.data, self.net, step=e)
 
     # -- results ----------------------------------------------------------------------------
@@ -277,9 +314,15 @@ def log_figures(logger, data: SurrogateData, net: StackedMLP, step: int, n_alpha
             second = GROUP_INPUTS[g][1]
             box = data.spec.group_box(g)
             alpha, seconds = slice_inputs(box, n_alpha)
-            fig = figures.slice_figure(g, GROUP_NAMES[g], second, alpha, seconds,
-                                       lambda x, g=g: data.analytic(g, x),
-                                       lambda x, g=g: group_forward(net, g, x))
+            fig = figures.slice_figure(
+                g,
+                GROUP_NAMES[g],
+                second,
+                alpha,
+                seconds,
+                lambda x, g=g: data.analytic(g, x),
+                lambda x, g=g: group_forward(net, g, x),
+            )
             exp.add_figure(f"figures/{g}_slices", fig, global_step=step, close=True)
             xg = grid.x[s.start]
             yn = group_forward(net, g, xg).T

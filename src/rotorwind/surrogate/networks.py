@@ -43,8 +43,9 @@ def stacked_forward(
     in_lo, in_hi: (n, 1, 2); out_mean, out_std: (n, 1).  The trained module and the loaded
     checkpoint both evaluate through this function, so their outputs agree bit for bit.
     """
-    return torch.addcmul(out_mean, out_std, raw_forward(normalize_inputs(x, in_lo, in_hi),
-                                                        weights, biases))
+    return torch.addcmul(
+        out_mean, out_std, raw_forward(normalize_inputs(x, in_lo, in_hi), weights, biases)
+    )
 
 
 def normalize_inputs(x, in_lo, in_hi):
@@ -69,8 +70,9 @@ class StackedMLP(nn.Module):
     and biases, drawn per network from `generator`.
     """
 
-    def __init__(self, n_nets: int, hidden: Sequence[int] = (20, 20), generator=None,
-                 dtype=torch.float64):
+    def __init__(
+        self, n_nets: int, hidden: Sequence[int] = (20, 20), generator=None, dtype=torch.float64
+    ):
         super().__init__()
         sizes = layer_sizes(hidden)
         self.n_nets = n_nets
@@ -79,8 +81,8 @@ class StackedMLP(nn.Module):
         self.biases = nn.ParameterList()
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
             bound = 1.0 / math.sqrt(fan_in)
-            w = (torch.rand(n_nets, fan_in, fan_out, generator=generator, dtype=dtype) * 2 - 1)
-            b = (torch.rand(n_nets, 1, fan_out, generator=generator, dtype=dtype) * 2 - 1)
+            w = torch.rand(n_nets, fan_in, fan_out, generator=generator, dtype=dtype) * 2 - 1
+            b = torch.rand(n_nets, 1, fan_out, generator=generator, dtype=dtype) * 2 - 1
             self.weights.append(nn.Parameter(w * bound))
             self.biases.append(nn.Parameter(b * bound))
         self.register_buffer("in_lo", torch.full((n_nets, 1, N_INPUTS), -1.0, dtype=dtype))
@@ -102,8 +104,15 @@ class StackedMLP(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Physical inputs (n, B, 2) -> physical coefficients (n, B)."""
-        return stacked_forward(x, list(self.weights), list(self.biases), self.in_lo, self.in_hi,
-                               self.out_mean, self.out_std)
+        return stacked_forward(
+            x,
+            list(self.weights),
+            list(self.biases),
+            self.in_lo,
+            self.in_hi,
+            self.out_mean,
+            self.out_std,
+        )
 
     def raw(self, xn: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
         """Raw outputs z (m, B) from normalised inputs (m, B, 2) for the networks `index`

@@ -31,7 +31,9 @@ class BatchedLBFGS(Optimizer):
             raise ValueError(f"history_size must be >= 1, got {history_size}")
         if not 0.0 < c1 < 0.5:
             raise ValueError(f"c1 must be in (0, 0.5), got {c1}")
-        super().__init__(params, dict(history_size=history_size, c1=c1, max_backtracks=max_backtracks))
+        super().__init__(
+            params, dict(history_size=history_size, c1=c1, max_backtracks=max_backtracks)
+        )
         if len(self.param_groups) != 1:
             raise ValueError("BatchedLBFGS takes one parameter group")
         self._params = self.param_groups[0]["params"]
@@ -119,7 +121,9 @@ class BatchedLBFGS(Optimizer):
         uphill = gd > 0  # a stale history can give an ascent direction: restart those networks
         if bool(uphill.any()):
             st["rho"][uphill] = 0.0
-            d[uphill] = -g[uphill] * torch.clamp(1.0 / g[uphill].abs().sum(-1, keepdim=True), max=1.0)
+            d[uphill] = -g[uphill] * torch.clamp(
+                1.0 / g[uphill].abs().sum(-1, keepdim=True), max=1.0
+            )
             gd = (g * d).sum(-1)
 
         t = torch.ones_like(f)
@@ -138,9 +142,7 @@ class BatchedLBFGS(Optimizer):
                 break
             # quadratic interpolation of the failed trial, safeguarded to [0.1 t, 0.5 t]
             denom = 2 * (fc - f - gd * t)
-            t_q = torch.where(
-                torch.isfinite(fc) & (denom > 0), -gd * t * t / denom, 0.1 * t
-            )
+            t_q = torch.where(torch.isfinite(fc) & (denom > 0), -gd * t * t / denom, 0.1 * t)
             t = torch.where(done, t, torch.minimum(torch.maximum(t_q, 0.1 * t), 0.5 * t))
 
         # networks whose line search failed keep their parameters and forget their history

@@ -58,8 +58,11 @@ def _partial(node, name):
 
 def parse_model(cfg) -> dict:
     hidden = C.get(cfg, "hidden", "model.")
-    if (not isinstance(hidden, list | tuple) or not hidden
-            or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hidden)):
+    if (
+        not isinstance(hidden, list | tuple)
+        or not hidden
+        or any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in hidden)
+    ):
         raise ConfigError("model.hidden", f"expected a list of positive integers, got {hidden!r}")
     return {"hidden": [int(h) for h in hidden]}
 
@@ -92,8 +95,10 @@ def _check_trainer(cfg):
         raise ConfigError("trainer", f"expected a Trainer config with _target_, got {cfg!r}")
     _int(cfg, "check_val_every_n_epoch", "trainer.", 1)
     if cfg.get("max_epochs") is not None:
-        raise ConfigError("trainer.max_epochs", "is set from the optimizer phases; use "
-                                                "stop_after_epochs to stop early")
+        raise ConfigError(
+            "trainer.max_epochs",
+            "is set from the optimizer phases; use stop_after_epochs to stop early",
+        )
 
 
 def _check_callbacks(cfg, val_every):
@@ -103,9 +108,10 @@ def _check_callbacks(cfg, val_every):
     ck = C.get(cb, "checkpoint", "callbacks.")
     every = _int(ck, "every_n_epochs", "callbacks.checkpoint.", 1)
     if every % val_every:
-        raise ConfigError("callbacks.checkpoint.every_n_epochs",
-                          f"must be a multiple of trainer.check_val_every_n_epoch ({val_every}), "
-                          f"got {every}")
+        raise ConfigError(
+            "callbacks.checkpoint.every_n_epochs",
+            f"must be a multiple of trainer.check_val_every_n_epoch ({val_every}), got {every}",
+        )
     es = C.get(cb, "early_stopping", "callbacks.")
     if es is not None:
         _int(es, "patience", "callbacks.early_stopping.", 1)
@@ -139,11 +145,15 @@ def find_last_checkpoint(run_dir: Path) -> Path:
     own = run_dir / "checkpoints" / "last.ckpt"
     if own.is_file():
         return own
-    candidates = sorted(run_dir.parent.glob("*/checkpoints/last.ckpt"),
-                        key=lambda p: p.stat().st_mtime)
+    candidates = sorted(
+        run_dir.parent.glob("*/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime
+    )
     if not candidates:
-        raise ConfigError("resume", f"no last.ckpt in {own.parent} nor in any run under "
-                                    f"{run_dir.parent}; pass ckpt_path=<file> or start afresh")
+        raise ConfigError(
+            "resume",
+            f"no last.ckpt in {own.parent} nor in any run under "
+            f"{run_dir.parent}; pass ckpt_path=<file> or start afresh",
+        )
     return candidates[-1]
 
 
@@ -157,8 +167,9 @@ def measure(net, data, target_pct: float) -> dict:
         for g in GROUPS:
             s = GROUP_SLICE[g]
             mask = near_op_mask(g, xs[s.start], data.op, data.spec.near_op).expand(6, -1)
-            rows = coefficient_errors(GROUP_NAMES[g], y_nn[s], y[s], target_pct,
-                                      data.spec.zero_tol, mask)
+            rows = coefficient_errors(
+                GROUP_NAMES[g], y_nn[s], y[s], target_pct, data.spec.zero_tol, mask
+            )
             out.update({r["name"]: {k: v for k, v in r.items() if k != "name"} for r in rows})
     return out
 
@@ -191,13 +202,17 @@ def train(cfg) -> dict:
     if ckpt_path is not None and not isinstance(ckpt_path, str):
         raise ConfigError("ckpt_path", f"expected a path or 'last', got {ckpt_path!r}")
     if fig_every and fig_every % val_every:
-        raise ConfigError("figure_every_n_epochs", f"must be a multiple of "
-                                                   f"trainer.check_val_every_n_epoch ({val_every})")
+        raise ConfigError(
+            "figure_every_n_epochs",
+            f"must be a multiple of trainer.check_val_every_n_epoch ({val_every})",
+        )
     logger_cfg = cfg.get("logger")
-    if logger_cfg is not None and (not isinstance(logger_cfg, Mapping)
-                                   or "_target_" not in logger_cfg):
-        raise ConfigError("logger", f"expected a logger config with _target_ or null, "
-                                    f"got {logger_cfg!r}")
+    if logger_cfg is not None and (
+        not isinstance(logger_cfg, Mapping) or "_target_" not in logger_cfg
+    ):
+        raise ConfigError(
+            "logger", f"expected a logger config with _target_ or null, got {logger_cfg!r}"
+        )
     run_dir = _run_dir(cfg)
     export_dir = cfg.get("export_dir")
     if export_dir is None:
@@ -226,21 +241,30 @@ def train(cfg) -> dict:
     data = dm.data
     t_data = time.perf_counter() - t0
 
-    module = SurrogateModule(NAMES, data.active.tolist(), model_cfg["hidden"], phases, seed,
-                             chunk, fig_every)
+    module = SurrogateModule(
+        NAMES, data.active.tolist(), model_cfg["hidden"], phases, seed, chunk, fig_every
+    )
     module.net.set_normalization(data.in_lo, data.in_hi, data.out_mean, data.out_std)
-    max_epochs = module.total_epochs if stop_after is None else min(stop_after,
-                                                                    module.total_epochs)
+    max_epochs = module.total_epochs if stop_after is None else min(stop_after, module.total_epochs)
     callbacks = [instantiate(cb_cfg["checkpoint"], dirpath=str(run_dir / "checkpoints"))]
     if cb_cfg.get("early_stopping") is not None:
         callbacks.append(instantiate(cb_cfg["early_stopping"]))
     logger = False if logger_cfg is None else instantiate(logger_cfg, save_dir=str(run_dir))
-    trainer = instantiate(trainer_cfg, max_epochs=max_epochs, callbacks=callbacks,
-                          logger=logger, default_root_dir=str(run_dir))
+    trainer = instantiate(
+        trainer_cfg,
+        max_epochs=max_epochs,
+        callbacks=callbacks,
+        logger=logger,
+        default_root_dir=str(run_dir),
+    )
 
     t0 = time.perf_counter()
-    trainer.fit(module, datamodule=dm, ckpt_path=str(ckpt) if ckpt else None,
-                weights_only=True if ckpt else None)
+    trainer.fit(
+        module,
+        datamodule=dm,
+        ckpt_path=str(ckpt) if ckpt else None,
+        weights_only=True if ckpt else None,
+    )
     t_fit = time.perf_counter() - t0
 
     # ---- measure, log, export ------------------------------------------------------------
@@ -256,26 +280,42 @@ def train(cfg) -> dict:
         end = start + p.epochs
         done = max(0, min(epochs_done, end) - start)
         steps_per_epoch = 1 if p.batch_size is None else math.ceil(spec.n_train / p.batch_size)
-        per_phase[p.name] = {**p.describe(), "epochs_run": done,
-                             "optimizer_steps": done * steps_per_epoch,
-                             "loss_evaluations_this_process": module.evals.get(p.name, 0)}
+        per_phase[p.name] = {
+            **p.describe(),
+            "epochs_run": done,
+            "optimizer_steps": done * steps_per_epoch,
+            "loss_evaluations_this_process": module.evals.get(p.name, 0),
+        }
         start = end
     if logger:
         log_figures(logger, data, net, step=epochs_done)
-        hp = {"seed": seed, "hidden": str(model_cfg["hidden"]), "n_train": spec.n_train,
-              "gamma_box": str(list(spec.box["gamma"])),
-              **{f"{p.name}/epochs": p.epochs for p in phases},
-              **{f"{p.name}/loss_power": p.loss_power for p in phases}}
-        worst = max((m["max_err_pct"] for m in metrics.values() if not m["zero_by_symmetry"]),
-                    default=0.0)
+        hp = {
+            "seed": seed,
+            "hidden": str(model_cfg["hidden"]),
+            "n_train": spec.n_train,
+            "gamma_box": str(list(spec.box["gamma"])),
+            **{f"{p.name}/epochs": p.epochs for p in phases},
+            **{f"{p.name}/loss_power": p.loss_power for p in phases},
+        }
+        worst = max(
+            (m["max_err_pct"] for m in metrics.values() if not m["zero_by_symmetry"]), default=0.0
+        )
         logger.log_hyperparams(hp, {"hp/test_max_err_pct": worst, "hp/fit_time_s": t_fit})
         logger.finalize("success")
     training = {
-        "seed": seed, "data_seed": spec.seed, "n_train": spec.n_train, "n_val": spec.n_val,
-        "n_test": spec.n_test, "grid_points": spec.grid_points,
-        "phases": per_phase, "epochs": epochs_done, "early_stopped": early,
-        "resumed_from": str(ckpt) if ckpt else None, "fit_time_s": t_fit,
-        "data_time_s": t_data, "threads": threads,
+        "seed": seed,
+        "data_seed": spec.seed,
+        "n_train": spec.n_train,
+        "n_val": spec.n_val,
+        "n_test": spec.n_test,
+        "grid_points": spec.grid_points,
+        "phases": per_phase,
+        "epochs": epochs_done,
+        "early_stopped": early,
+        "resumed_from": str(ckpt) if ckpt else None,
+        "fit_time_s": t_fit,
+        "data_time_s": t_data,
+        "threads": threads,
         "selection": "per network, the parameters with the lowest validation max error",
         "errors_measured_on": "held-out test set and grid (never used for training/selection)",
     }

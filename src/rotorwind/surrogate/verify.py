@@ -41,8 +41,14 @@ def coefficient_errors(names, y_nn, y, target_pct, zero_tol, near=None):
         else:
             pct = 100.0 * err / val
             passed = pct < target_pct
-        row = {"name": name, "max_abs_err": err, "max_abs_value": val, "max_err_pct": pct,
-               "zero_by_symmetry": bool(zero), "passed": bool(passed)}
+        row = {
+            "name": name,
+            "max_abs_err": err,
+            "max_abs_value": val,
+            "max_err_pct": pct,
+            "zero_by_symmetry": bool(zero),
+            "passed": bool(passed),
+        }
         if near is not None:
             m = near[i]
             if bool(m.any()):
@@ -59,15 +65,19 @@ def coefficient_errors(names, y_nn, y, target_pct, zero_tol, near=None):
 
 
 def format_table(rows) -> str:
-    head = f"{'coefficient':<12}{'max |error|':>14}{'max |value|':>14}{'error %':>11}" \
-           f"{'near-op %':>11}  pass"
+    head = (
+        f"{'coefficient':<12}{'max |error|':>14}{'max |value|':>14}{'error %':>11}"
+        f"{'near-op %':>11}  pass"
+    )
     lines = [head, "-" * len(head)]
     for r in rows:
         near = r.get("near_op_err_pct_of_box_max")
         near_s = f"{near:>11.4f}" if near is not None else f"{'-':>11}"
         note = " (zero by symmetry: max|NN| == 0)" if r["zero_by_symmetry"] else ""
-        lines.append(f"{r['name']:<12}{r['max_abs_err']:>14.4e}{r['max_abs_value']:>14.4e}"
-                     f"{r['max_err_pct']:>11.4f}{near_s}  {'yes' if r['passed'] else 'NO'}{note}")
+        lines.append(
+            f"{r['name']:<12}{r['max_abs_err']:>14.4e}{r['max_abs_value']:>14.4e}"
+            f"{r['max_err_pct']:>11.4f}{near_s}  {'yes' if r['passed'] else 'NO'}{note}"
+        )
     return "\n".join(lines)
 
 
@@ -144,9 +154,11 @@ def verify(cfg, run_dir=None) -> dict:
         "controls_ref": float((der.controls_ref - cs.controls_ref).abs().max()),
         "rotor_rate_derivatives": float((der.rotor_rate - cs.rotor_rate_derivatives).abs().max()),
         "rotor_control_derivatives": float(
-            (der.rotor_control - cs.rotor_control_derivatives).abs().max()),
+            (der.rotor_control - cs.rotor_control_derivatives).abs().max()
+        ),
         "shroud_rate_derivatives": float(
-            (der.shroud_rate - cs.shroud_rate_derivatives).abs().max()),
+            (der.shroud_rate - cs.shroud_rate_derivatives).abs().max()
+        ),
     }
     der_ok = all(v <= 1e-9 for v in der_err.values())
     report = {
@@ -157,9 +169,13 @@ def verify(cfg, run_dir=None) -> dict:
         "seed": seed,
         "target_pct": target,
         "box": {k: list(v) for k, v in cs.box.items()},
-        "near_op": {"alpha": op.alpha, "gamma": op.gamma,
-                    "alpha_halfwidth_rad": near.alpha_halfwidth, "k": list(near.k),
-                    "gamma_halfwidth": near.gamma_halfwidth},
+        "near_op": {
+            "alpha": op.alpha,
+            "gamma": op.gamma,
+            "alpha_halfwidth_rad": near.alpha_halfwidth,
+            "k": list(near.k),
+            "gamma_halfwidth": near.gamma_halfwidth,
+        },
         "coefficients": rows,
         "derivative_max_abs_diff": der_err,
         "derivatives_ok": der_ok,
