@@ -5,7 +5,7 @@ turbulence_sigma_mps: [0.2, 0.2, 0.2]  # m/s, V = diag(sigma^2) of Eq. (33); pap
 wind_model: random_walk   # random_walk | gauss_markov: process model of the wind states
 wind_process_sigma: 0.5   # m/s/sqrt(s), sqrt of the wind-state random-walk intensity; assumed, tuned on the noise-free case-1 step
 gauss_markov_time_s: 10.0 # s, correlation time of the gauss_markov wind model; assumed
-state_process_sigma: [0.001, 0.001, 0.001, 1.0e-4, 1.0e-4, 1.0e-4, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01]  # model-error noise per state [unit/sqrt(s)]; assumed: rates 0.01 for the moment-model error of constant derivatives, > 0 keeps the Riccati problem stabilisable
+state_process_sigma: [0.001, 0.001, 0.001, 1.0e-4, 1.0e-4, 1.0e-4, 0.3, 0.3, 0.3, 0.01, 0.01, 0.01]  # model-error noise per state [unit/sqrt(s)]; assumed, tuned on the noise-free case-1 step: rates 0.3 absorb the moment-model error of the constant derivatives (0.01 left a 0.05 m/s u_g bias), > 0 keeps the Riccati problem stabilisable
 refresh_threshold: 0.05   # relative state drift that refreshes A, H, K; paper: 5 %
 rate_ref_factor: 0.01     # rate reference = this * V_f / D [rad/s]; paper (as the LQR)
 jacobian: autograd        # autograd | central_difference (the paper's)

@@ -68,7 +68,7 @@ class EKFConfig:
     wind_model: str = "random_walk"
     wind_process_sigma: float = 0.5  # m/s/sqrt(s): sqrt of the wind-state noise intensity
     gauss_markov_time: float = 10.0  # s, T_w of the first-order Gauss-Markov wind model
-    state_process_sigma: tuple = (1e-3,) * 3 + (1e-4,) * 3 + (1e-2,) * 6
+    state_process_sigma: tuple = (1e-3,) * 3 + (1e-4,) * 3 + (0.3,) * 3 + (1e-2,) * 3
     refresh_threshold: float = 0.05  # paper: 5 %
     rate_ref_factor: float = 0.01  # rate reference = factor * V_f / D (as the LQR)
     jacobian: str = "autograd"
