@@ -228,8 +228,8 @@ def train(cfg) -> dict:
         ckpt = None
 
     # ---- build ---------------------------------------------------------------------------
-    import lightning as L
     from hydra.utils import instantiate
+    from lightning.pytorch.loggers import TensorBoardLogger
 
     warnings.filterwarnings("ignore", message=".*does not have many workers.*")
     warnings.filterwarnings("ignore", message=".*smaller than the logging interval.*")
@@ -300,7 +300,12 @@ def train(cfg) -> dict:
         worst = max(
             (m["max_err_pct"] for m in metrics.values() if not m["zero_by_symmetry"]), default=0.0
         )
-        logger.log_hyperparams(hp, {"hp/test_max_err_pct": worst, "hp/fit_time_s": t_fit})
+        hp_metrics = {"hp/test_max_err_pct": worst, "hp/fit_time_s": t_fit}
+        if isinstance(logger, TensorBoardLogger):  # hparams linked to metrics in the HPARAMS tab
+            logger.log_hyperparams(hp, hp_metrics)
+        else:
+            logger.log_hyperparams(hp)
+            logger.log_metrics(hp_metrics, step=epochs_done)
         logger.finalize("success")
     training = {
         "seed": seed,
