@@ -6,7 +6,8 @@ accel_sigma_mps2: ${sensors.accel_sigma_mps2}  # m/s^2, R = sigma^2 I; paper (fr
 costate: leaky            # literal | leaky | algebraic (MODELING.md s.9); chosen by measurement
 leak_time_s: 0.2          # s, leak time constant of the leaky co-state; assumed, chosen on the case-1 step (docs/estimators.md)
 algebraic_gain: 0.01      # lam = gain * G for the algebraic form; assumed
-solver: parallel          # parallel (Newton waveform relaxation, same result) | sequential
+solver: auto              # auto (parallel below auto_batch flights, else sequential) | parallel (Newton waveform relaxation, same result) | sequential
+auto_batch: 8             # flights from which "auto" runs the sequential solver; measured (B=10: parallel 5.9 s, see README)
 window_samples: 400       # samples per parallel-solver window; assumed (speed only: 100 -> 1.5 s, 400 -> 1.0 s on case 3)
 tol_mps: 1.0e-11          # m/s, parallel-solver convergence; assumed (speed only)
 max_sweeps: 30            # parallel-solver sweeps per window before giving up; assumed

@@ -34,3 +34,11 @@ phases:
       _target_: rotorwind.surrogate.optim.BatchedLBFGS
       _partial_: true
       history_size: 50    # assumed
+  lm_l4:
+    epochs: 0             # Levenberg-Marquardt iterations on mean |e|^4 (one per epoch); 0: off
+    batch_size: null
+    loss_power: 4
+    optimizer:
+      _target_: rotorwind.surrogate.optim.BatchedLevenbergMarquardt
+      _partial_: true
+      damping: 1.0e-2     # initial lambda, relative to mean(diag A); assumed

@@ -43,7 +43,7 @@ from .nn_model import wind_jacobian
 
 COSTATES = ("literal", "leaky", "algebraic")
 METRICS = ("gradient", "gauss_newton")
-SOLVERS = ("sequential", "parallel")
+SOLVERS = ("sequential", "parallel", "auto")
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,8 @@ class VTConfig:
     costate: str = "leaky"
     leak_time: float = 0.2  # s, leaky co-state time constant
     algebraic_gain: float = 0.01  # (m s)/(m/s^2)..., lam = c G for the algebraic form
-    solver: str = "parallel"
+    solver: str = "auto"
+    auto_batch: int = 8  # "auto": parallel below this many flights, sequential from it
     window: int = 100  # samples per Newton window (parallel solver)
     tol: float = 1e-11  # m/s, sweep convergence on w
     max_sweeps: int = 30
@@ -84,6 +85,9 @@ class VTConfig:
             leak_time=C.positive(cfg, "leak_time_s", prefix),
             algebraic_gain=C.positive(cfg, "algebraic_gain", prefix),
             solver=solver,
+            auto_batch=int(C.number(cfg, "auto_batch", prefix, lo=1))
+            if "auto_batch" in cfg
+            else cls.auto_batch,
             window=int(C.number(cfg, "window_samples", prefix, lo=1)),
             tol=C.positive(cfg, "tol_mps", prefix),
             max_sweeps=int(C.number(cfg, "max_sweeps", prefix, lo=1)),
@@ -166,6 +170,19 @@ class VariationalEstimator:
         _, J = wind_jacobian(self.model, x, u, torch.zeros(*x.shape[:-1], 3, dtype=x.dtype))
         return torch.linalg.inv(self.r_inv * J.transpose(-1, -2) @ J)
 
+    def _preconditioner_chunked(self, x, u, samples: int = 100_000):
+        """`_preconditioner` over (B, N) inputs in chunks of time, to bound memory."""
+        if self.cfg.metric != "gauss_newton":
+            return None
+        step = max(1, samples // x.shape[0])
+        return torch.cat(
+            [
+                self._preconditioner(x[:, i : i + step], u[:, i : i + step])
+                for i in range(0, x.shape[1], step)
+            ],
+            1,
+        )
+
     def _forcing(self, x, u, z, w, P, need_jacobian: bool):
         """The co-state's forcing F and its linearisation dF/dw (None unless asked).
 
@@ -193,9 +210,10 @@ class VariationalEstimator:
         out = np.zeros((B, N, 3))
         rnorm = np.zeros((B, N))
         valid = b.valid.numpy()
+        P_all = self._preconditioner_chunked(x, u)  # data-only: one batched pass, not per step
         for n in range(N):
             out[:, n] = w
-            P = self._preconditioner(x[:, n], u[:, n])
+            P = None if P_all is None else P_all[:, n]
             G, _, r = self._forcing(x[:, n], u[:, n], z[:, n], torch.from_numpy(w), P, False)
             rnorm[:, n] = r.norm(dim=-1).numpy()
             ok = valid[:, n : n + 1]
@@ -257,6 +275,14 @@ class VariationalEstimator:
             w = np.where(ok[:, n], w + dt * _accel_dir(lam, a_max), w)
         return traj, lam, w
 
+    def _use_parallel(self, b: Batch) -> bool:
+        """Parallel-in-time pays for a few flights (per-call overhead dominates); for many
+        flights at once each batched call is compute-bound and the ~12 model evaluations per
+        sample of the sweeps cost more than the sequential solver's one."""
+        if self.cfg.solver == "auto":
+            return b.valid.shape[0] < self.cfg.auto_batch
+        return self.cfg.solver == "parallel"
+
     # -- public ----------------------------------------------------------------------------------
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
         start = time.perf_counter()
@@ -265,7 +291,7 @@ class VariationalEstimator:
             env.reset()
         x, u, z = (hold_last(v, b.valid) for v in (b.state, b.controls, b.meas))
         with torch.enable_grad():
-            solve = self._parallel if self.cfg.solver == "parallel" else self._sequential
+            solve = self._parallel if self._use_parallel(b) else self._sequential
             wind, rnorm, info = solve(b, x, u, z)
         wall = time.perf_counter() - start
         if not np.isfinite(wind).all():
@@ -290,6 +316,7 @@ class VariationalEstimator:
                     "residual_rms_mps2": float(np.sqrt(np.mean(rnorm[i] ** 2))),
                     "envelope_outside": envelope,
                     **info,
+                    "solver": "parallel" if self._use_parallel(b) else "sequential",
                 },
                 config=asdict(self.cfg),
             )

@@ -34,6 +34,9 @@ from .data import build_data, slice_inputs
 from .networks import StackedMLP, stacked_forward
 
 
+JACOBIAN_CHUNK = 4096  # points per Jacobian block in Levenberg-Marquardt (8 x 4096 x 501 doubles)
+
+
 @dataclass(frozen=True)
 class Phase:
     """One training phase: `epochs` epochs with one optimiser and one loss exponent."""
@@ -207,7 +210,14 @@ class SurrogateModule(L.LightningModule):
         opt = self._optimizer(i)
         n = z.shape[1]
         full = len(self.names)
-        if ph.batch_size is None:
+        if ph.batch_size is None and not getattr(opt.optimizer, "uses_gradients", True):
+            opt.step(
+                closure=lambda: self._losses(xn, z, ph.loss_power, full),
+                normal_equations=lambda: self._normal_equations(xn, z, ph.loss_power, full),
+            )
+            self.evals[ph.name] = opt.optimizer.n_evals
+            self.steps[ph.name] += 1
+        elif ph.batch_size is None:
             chunks = list(
                 zip(xn.split(self.chunk_size, 1), z.split(self.chunk_size, 1), strict=True)
             )
@@ -247,6 +257,34 @@ class SurrogateModule(L.LightningModule):
                     on_step=False,
                     on_epoch=True,
                 )
+
+    @torch.no_grad()
+    def _losses(self, xn, z, p, full):
+        """Per-network losses mean |e|^p (all networks; 0 for the untrained ones)."""
+        idx = self.active_idx
+        total = xn.new_zeros(idx.numel())
+        for xc, zc in zip(xn.split(self.chunk_size, 1), z.split(self.chunk_size, 1), strict=True):
+            total += self._power(self.net.raw(xc, idx) - zc, p).sum(1)
+        return xn.new_zeros(full).index_copy(0, idx, total / z.shape[1])
+
+    @torch.no_grad()
+    def _normal_equations(self, xn, z, p, full):
+        """Gauss-Newton (IRLS) normal equations of mean |e|^p for BatchedLevenbergMarquardt:
+        A = (p - 1) sum w J^T J, b = sum w e J with w = |e|^(p-2), per network."""
+        idx = self.active_idx
+        P = self.net.n_params_per_net
+        A = xn.new_zeros(idx.numel(), P, P)
+        b = xn.new_zeros(idx.numel(), P)
+        step = min(self.chunk_size, JACOBIAN_CHUNK)
+        for xc, zc in zip(xn.split(step, 1), z.split(step, 1), strict=True):
+            zz, J = self.net.jacobian(xc, idx)
+            e = zz - zc
+            Jw = J if p == 2 else J * e.abs().pow(p - 2).unsqueeze(-1)
+            A.baddbmm_(Jw.transpose(1, 2), J)
+            b += torch.bmm(Jw.transpose(1, 2), e.unsqueeze(-1)).squeeze(-1)
+        A_full = torch.eye(P, dtype=A.dtype).expand(full, P, P).clone()
+        A_full[idx] = A * (p - 1)
+        return A_full, xn.new_zeros(full, P).index_copy(0, idx, b)
 
     def _is_val_epoch(self) -> bool:
         every = getattr(self.trainer, "check_val_every_n_epoch", 1) or 1

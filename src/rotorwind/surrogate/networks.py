@@ -63,6 +63,15 @@ def raw_forward(xn, weights, biases):
     return h.squeeze(-1)
 
 
+class _Layer(nn.Module):
+    """One stacked layer: weight (n, fan_in, fan_out), bias (n, 1, fan_out)."""
+
+    def __init__(self, weight: torch.Tensor, bias: torch.Tensor):
+        super().__init__()
+        self.weight = nn.Parameter(weight)
+        self.bias = nn.Parameter(bias)
+
+
 class StackedMLP(nn.Module):
     """n independent 2 -> hidden -> 1 tanh networks with their normalisation buffers.
 
@@ -77,18 +86,24 @@ class StackedMLP(nn.Module):
         sizes = layer_sizes(hidden)
         self.n_nets = n_nets
         self.hidden = tuple(int(h) for h in hidden)
-        self.weights = nn.ParameterList()
-        self.biases = nn.ParameterList()
+        self.layers = nn.ModuleList()
         for fan_in, fan_out in zip(sizes[:-1], sizes[1:], strict=True):
             bound = 1.0 / math.sqrt(fan_in)
             w = torch.rand(n_nets, fan_in, fan_out, generator=generator, dtype=dtype) * 2 - 1
             b = torch.rand(n_nets, 1, fan_out, generator=generator, dtype=dtype) * 2 - 1
-            self.weights.append(nn.Parameter(w * bound))
-            self.biases.append(nn.Parameter(b * bound))
+            self.layers.append(_Layer(w * bound, b * bound))
         self.register_buffer("in_lo", torch.full((n_nets, 1, N_INPUTS), -1.0, dtype=dtype))
         self.register_buffer("in_hi", torch.full((n_nets, 1, N_INPUTS), 1.0, dtype=dtype))
         self.register_buffer("out_mean", torch.zeros(n_nets, 1, dtype=dtype))
         self.register_buffer("out_std", torch.ones(n_nets, 1, dtype=dtype))
+
+    @property
+    def weights(self) -> list[torch.Tensor]:
+        return [layer.weight for layer in self.layers]
+
+    @property
+    def biases(self) -> list[torch.Tensor]:
+        return [layer.bias for layer in self.layers]
 
     @property
     def n_params_per_net(self) -> int:
@@ -117,7 +132,7 @@ class StackedMLP(nn.Module):
     def raw(self, xn: torch.Tensor, index: torch.Tensor | None = None) -> torch.Tensor:
         """Raw outputs z (m, B) from normalised inputs (m, B, 2) for the networks `index`
         (all when None): the standardised-target space the loss is computed in."""
-        ws, bs = list(self.weights), list(self.biases)
+        ws, bs = self.weights, self.biases
         if index is not None:
             ws = [w.index_select(0, index) for w in ws]
             bs = [b.index_select(0, index) for b in bs]
@@ -141,6 +156,28 @@ class StackedMLP(nn.Module):
                 i += n
 
     def _ordered(self):
-        for w, b in zip(self.weights, self.biases, strict=True):
-            yield w
-            yield b
+        return list(self.parameters())  # layer by layer, weight then bias
+
+    def jacobian(self, xn: torch.Tensor, index: torch.Tensor | None = None):
+        """Raw outputs z (m, B) and their Jacobians dz/dtheta (m, B, P) per sample, in the
+        order of `flat_parameters` (= `parameters()`), by backpropagation written out."""
+        ws, bs = self.weights, self.biases
+        if index is not None:
+            ws = [w.index_select(0, index) for w in ws]
+            bs = [b.index_select(0, index) for b in bs]
+        hs = [xn]  # inputs of each layer
+        for w, b in zip(ws[:-1], bs[:-1], strict=True):
+            hs.append(torch.tanh(torch.baddbmm(b, hs[-1], w)))
+        z = torch.baddbmm(bs[-1], hs[-1], ws[-1]).squeeze(-1)
+        m, n = z.shape
+        delta = torch.ones_like(z).unsqueeze(
+            -1
+        )  # dz / d(pre-activation of the layer), (m, B, fan_out)
+        blocks = []
+        for i in range(len(ws) - 1, -1, -1):
+            h = hs[i]
+            blocks.append(delta)  # bias block
+            blocks.append((h.unsqueeze(-1) * delta.unsqueeze(-2)).reshape(m, n, -1))  # weight
+            if i > 0:
+                delta = torch.bmm(delta, ws[i].transpose(1, 2)) * (1 - h * h)
+        return z, torch.cat(blocks[::-1], -1)

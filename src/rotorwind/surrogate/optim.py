@@ -160,3 +160,88 @@ class BatchedLBFGS(Optimizer):
         self._assign(theta_new)
         st["f"], st["g"] = f_new, g_new
         return f_new
+
+
+class BatchedLevenbergMarquardt(Optimizer):
+    """Levenberg-Marquardt per network for losses mean |e|^p (Gauss-Newton / IRLS).
+
+    `step(closure, normal_equations)`: normal_equations() returns (A (n_nets, P, P), b (n_nets,
+    P)) at the current parameters, with A = (p - 1) sum w J^T J and b = sum w e J, w = |e|^(p-2)
+    (the Gauss-Newton model of the loss up to a common factor); closure() returns the per-network
+    losses (no gradients needed).  Each network solves (A + lambda mean(diag A) I) delta = -b,
+    keeps the step if its loss drops (lambda /= decrease) and otherwise retries with
+    lambda *= increase, independently of the others.
+
+    The full-batch Gauss-Newton matrix of a 501-parameter network costs ~20x an L-BFGS
+    iteration but converges much further: it is the polishing phase.
+    """
+
+    uses_gradients = False
+
+    def __init__(
+        self,
+        params,
+        damping: float = 1e-3,
+        increase: float = 5.0,
+        decrease: float = 3.0,
+        max_tries: int = 8,
+    ):
+        if damping <= 0 or increase <= 1 or decrease <= 1 or max_tries < 1:
+            raise ValueError("need damping > 0, increase > 1, decrease > 1, max_tries >= 1")
+        super().__init__(
+            params, dict(damping=damping, increase=increase, decrease=decrease, max_tries=max_tries)
+        )
+        self._params = self.param_groups[0]["params"]
+        n = {p.shape[0] for p in self._params}
+        if len(n) != 1:
+            raise ValueError(f"all parameters must share the leading (network) dimension, got {n}")
+        self.n_nets = n.pop()
+
+    _flat = BatchedLBFGS._flat
+    _assign = BatchedLBFGS._assign
+
+    @property
+    def n_evals(self) -> int:
+        return int(self.state[self._params[0]].get("n_evals", 0))
+
+    @torch.no_grad()
+    def step(self, closure, normal_equations=None):
+        if normal_equations is None:
+            raise ValueError("BatchedLevenbergMarquardt.step needs normal_equations")
+        group = self.param_groups[0]
+        theta = self._flat()
+        st = self.state[self._params[0]]
+        if "lambda" not in st:
+            st["lambda"] = theta.new_full((self.n_nets,), group["damping"])
+            st["n_evals"] = 0
+        lam = st["lambda"]
+        self._assign(theta)
+        A, b = normal_equations()
+        f = closure().detach().reshape(self.n_nets).clone()
+        st["n_evals"] += 1
+        eye = torch.eye(A.shape[-1], dtype=A.dtype, device=A.device)
+        scale = A.diagonal(0, 1, 2).mean(-1).clamp_min(1e-300)[:, None, None]
+        done = torch.zeros_like(f, dtype=torch.bool)
+        theta_new, f_new = theta.clone(), f.clone()
+        for _ in range(group["max_tries"]):
+            L, info = torch.linalg.cholesky_ex(A + lam[:, None, None] * scale * eye)
+            delta = torch.cholesky_solve(-b.unsqueeze(-1), L).squeeze(-1)
+            ok_solve = (info == 0) & torch.isfinite(delta).all(-1)
+            cand = torch.where(done[:, None] | ~ok_solve[:, None], theta_new, theta + delta)
+            self._assign(cand)
+            fc = closure().detach().reshape(self.n_nets)
+            st["n_evals"] += 1
+            ok = ~done & ok_solve & torch.isfinite(fc) & (fc < f)
+            theta_new = torch.where(ok[:, None], cand, theta_new)
+            f_new = torch.where(ok, fc, f_new)
+            lam = torch.where(
+                ok, lam / group["decrease"], torch.where(done, lam, lam * group["increase"])
+            )
+            done |= ok | (
+                b.abs().amax(-1) == 0
+            )  # zero gradient (untrained networks): nothing to do
+            if bool(done.all()):
+                break
+        st["lambda"] = lam.clamp(1e-12, 1e8)
+        self._assign(theta_new)
+        return f_new
