@@ -24,6 +24,8 @@ variants:
   - name: noise_free      # the same R in the estimators, no noise in the measurements
     sensors: {accel_sigma_mps2: 0.0, velocity_sigma_mps: 0.0, angle_sigma_rad: 0.0, rate_sigma_radps: 0.0, position_xy_sigma_m: 0.0, position_z_sigma_m: 0.0}
 verbose: false
+ekf:
+  initial_state: truth    # paper: x_e(0) = x(0), the known trim the simulated flights start from
 
 hydra:
   run:

@@ -3,7 +3,7 @@ defaults:
   - vehicle: shrouded_fan
   - data: paper
   - model: mlp_2x20
-  - optimizer: adam_lbfgs
+  - optimizer: adam_lbfgs_lm
   - trainer: cpu
   - logger: tensorboard
   - _self_

@@ -101,3 +101,23 @@ def test_damaged_logs(tmp_path_factory, base_log, kind, estimator, seed, fmt):
         return
     assert np.isfinite(result["mean_est_mps"]).all()
     assert {"estimate.npz", "estimate.json", "estimate.png"} <= {p.name for p in run_dir.iterdir()}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("estimator", ["vt", "ekf"])
+def test_csv_and_parquet_give_the_npz_estimate(tmp_path, base_log, estimator):
+    """Issue 6: the same flight from .npz, .csv and .parquet gives the same estimate (1e-9).
+    The VT reads the measured state here (tables carry no truth state)."""
+    walls = {}
+    for fmt in ("npz", "csv", "parquet"):
+        path = tmp_path / f"log.{fmt}"
+        if fmt == "npz":
+            base_log.save(path)
+        else:
+            write_table(base_log, path)
+        run_dir = tmp_path / f"run_{fmt}"
+        run_dir.mkdir()
+        estimate_task.run(_cfg(path, estimator), run_dir)
+        walls[fmt] = np.load(run_dir / "estimate.npz")["wind"]
+    assert np.abs(walls["csv"] - walls["npz"]).max() < 1e-9
+    assert np.abs(walls["parquet"] - walls["npz"]).max() < 1e-9

@@ -14,4 +14,4 @@ solver: parallel          # parallel (Newton waveform relaxation on a sliding wi
 window_samples: 1000      # samples in the parallel solver's sliding window; assumed (speed only)
 tol: 1.0e-11              # parallel-solver convergence, state change / max(1, |state|); assumed (speed only)
 max_sweeps: 4             # parallel-solver sweeps without a committed sample before it steps on sequentially (e.g. deep in a long dropout); assumed (speed only)
-initial_state: truth      # truth: x_e(0) = x(0) (paper) when the log holds the true state, else the first measurement | measurement
+initial_state: measurement  # measurement: x_e(0) = the first valid measurement | truth: the log's true x(0) when it has one (the paper's simulations; the evaluation sets it)

@@ -73,7 +73,7 @@ class EKFConfig:
     rate_ref_factor: float = 0.01  # rate reference = factor * V_f / D (as the LQR)
     jacobian: str = "autograd"
     measurement_intensity: str = "sigma2_dt"
-    initial_state: str = "truth"  # truth (paper: x_e(0) = x(0), when the log has it) | measurement
+    initial_state: str = "measurement"  # measurement | truth (paper: x_e(0) = x(0), if known)
     solver: str = "parallel"
     window: int = 1000  # samples in the sliding window of the parallel solver
     tol: float = 1e-11  # sweep convergence: state change / max(1, |state|), parallel solver
