@@ -1,8 +1,8 @@
 """Train the twelve coefficient networks and export them (issue #3).
 
-    python scripts/train.py                       # from scratch, exports into checkpoints/
-    python scripts/train.py hydra.run.dir=runs/train/X resume=true
-    python scripts/train.py -m optimizer.phases.lbfgs_l4.epochs=500,1250 export_dir=/tmp/sweep
+python scripts/train.py                       # from scratch, exports into checkpoints/
+python scripts/train.py hydra.run.dir=runs/train/X resume=true
+python scripts/train.py -m optimizer.phases.lbfgs_l4.epochs=500,1250 export_dir=/tmp/sweep
 """
 
 import os
@@ -13,6 +13,8 @@ import json
 import sys
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from rotorwind.surrogate.train import train
@@ -22,10 +24,20 @@ from rotorwind.surrogate.train import train
 def main(cfg: DictConfig) -> None:
     summary = train(cfg)
     rows = {k: v["max_err_pct"] for k, v in summary["coefficients"].items()}
-    print(json.dumps({"wall_time_s": round(summary["wall_time_s"], 1),
-                      "phases": summary["training"]["phases"], "max_err_pct": rows,
-                      "passed": summary["passed"], "exported": summary["exported"]}, indent=1))
-    if summary["complete"] and not summary["passed"]:
+    print(
+        json.dumps(
+            {
+                "wall_time_s": round(summary["wall_time_s"], 1),
+                "phases": summary["training"]["phases"],
+                "max_err_pct": rows,
+                "passed": summary["passed"],
+                "exported": summary["exported"],
+            },
+            indent=1,
+        )
+    )
+    # a single run that misses the target fails; a sweep job only reports (the sweep goes on)
+    if summary["complete"] and not summary["passed"] and HydraConfig.get().mode == RunMode.RUN:
         sys.exit(1)
 
 

@@ -1,7 +1,7 @@
 """Verify exported networks against the analytic models; exit 1 if any misses the target.
 
-    python scripts/verify_surrogates.py                    # the shipped checkpoints/
-    python scripts/verify_surrogates.py checkpoints=runs/train/X/export
+python scripts/verify_surrogates.py                    # the shipped checkpoints/
+python scripts/verify_surrogates.py checkpoints=runs/train/X/export
 """
 
 import os
@@ -20,9 +20,11 @@ from rotorwind.surrogate.verify import format_table, verify
 @hydra.main(version_base="1.3", config_path="../conf", config_name="verify")
 def main(cfg: DictConfig) -> None:
     report = verify(cfg, run_dir=HydraConfig.get().runtime.output_dir)
-    print(f"checkpoints: {report['checkpoints']}  (vehicle {report['vehicle_digest']}, "
-          f"{report['n_samples_per_box']} random points + {report['grid_points_per_axis']}^2 grid "
-          f"per box)")
+    print(
+        f"checkpoints: {report['checkpoints']}  (vehicle {report['vehicle_digest']}, "
+        f"{report['n_samples_per_box']} random points + {report['grid_points_per_axis']}^2 grid "
+        f"per box)"
+    )
     print(format_table(report["coefficients"]))
     print(f"derivatives match the analytic model: {report['derivatives_ok']}")
     print(f"verify.json: {report['path']}")

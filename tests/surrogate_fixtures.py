@@ -18,7 +18,8 @@ TINY_TRAIN = TINY_DATA + [
     "optimizer.phases.adam.epochs=4",
     "optimizer.phases.adam.batch_size=100",
     "optimizer.phases.lbfgs_mse.epochs=4",
-    "optimizer.phases.lbfgs_l4.epochs=4",
+    "optimizer.phases.lbfgs_l4.epochs=2",
+    "optimizer.phases.lm_l4.epochs=2",
     "optimizer.phases.lbfgs_mse.optimizer.history_size=5",
     "optimizer.phases.lbfgs_l4.optimizer.history_size=5",
     "trainer.check_val_every_n_epoch=2",
@@ -38,8 +39,9 @@ def compose_verify(overrides=()):
 
 
 def tiny_train_cfg(tmp_path, *extra):
-    return compose_train(TINY_TRAIN + [f"run_dir={tmp_path / 'run'}",
-                                       f"export_dir={tmp_path / 'export'}", *extra])
+    return compose_train(
+        TINY_TRAIN + [f"run_dir={tmp_path / 'run'}", f"export_dir={tmp_path / 'export'}", *extra]
+    )
 
 
 @functools.cache

@@ -30,7 +30,7 @@ def test_error_stats_known_answers():
 
 def test_step_response_overshoot_and_settling():
     t = np.arange(0, 10, 0.01)
-    est = np.where(t < 2, 0.0, -1.0 - 0.2 * np.exp(-(t - 3) ** 2) * (t > 2))
+    est = np.where(t < 2, 0.0, -1.0 - 0.2 * np.exp(-((t - 3) ** 2)) * (t > 2))
     est = np.where((t >= 2) & (t < 3), -(t - 2) * 1.2, est)
     r = step_response(t, est, 2.0, -1.0, 0.05)
     assert r["w_overshoot_mps"] == pytest.approx(0.2, abs=1e-3)
@@ -90,8 +90,13 @@ def test_unknown_case_fails_before_running(tmp_path):
 
 def test_aggregate_of_hand_made_results():
     def result(err):
-        entry = {"mean_err_mps": [err, 0.0, -err], "rmse_mps": [1, 1, 1],
-                 "max_abs_err_mps": [2, 2, 2], "std_mps": [0.1, 0.1, 0.1], "wall_time_s": 1.0}
+        entry = {
+            "mean_err_mps": [err, 0.0, -err],
+            "rmse_mps": [1, 1, 1],
+            "max_abs_err_mps": [2, 2, 2],
+            "std_mps": [0.1, 0.1, 0.1],
+            "wall_time_s": 1.0,
+        }
         return {"seed": 0, "cases": {"case3": {"vt": entry, "ekf": entry}}}
 
     agg = aggregate([result(0.01), result(0.03)], 0.95)

@@ -72,8 +72,12 @@ def test_negative_gamma_is_the_reversed_flow():
     c = [torch.tensor(v, dtype=torch.float64) for v in d.op.controls]
     a = torch.linspace(-1.5, 1.5, 31, dtype=torch.float64)
     g = torch.full_like(a, 0.2)
-    assert torch.allclose(rotor_coefficients(a, -g, c, P),
-                          rotor_coefficients(a + math.pi, g, c, P), rtol=0, atol=1e-15)
+    assert torch.allclose(
+        rotor_coefficients(a, -g, c, P),
+        rotor_coefficients(a + math.pi, g, c, P),
+        rtol=0,
+        atol=1e-15,
+    )
 
 
 def test_derivatives_are_stored_with_their_shapes():

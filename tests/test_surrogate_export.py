@@ -23,8 +23,9 @@ from rotorwind.vehicle.params import default_vehicle
 def exported(tmp_path):
     data = tiny_data()
     net = random_networks(data)
-    export_networks(net, data, tmp_path / "ck", metrics={"Cx": {"max_err_pct": 0.5}},
-                    params=default_vehicle())
+    export_networks(
+        net, data, tmp_path / "ck", metrics={"Cx": {"max_err_pct": 0.5}}, params=default_vehicle()
+    )
     return tmp_path / "ck", net, data
 
 
@@ -200,8 +201,12 @@ def test_manifest_documents_the_conventions(exported):
     assert m["architecture"]["hidden"] == [20, 20]
     assert m["groups"]["rotor"]["reference_point"]["speed_mps"] == 30.0
     assert {"torch", "lightning", "safetensors", "python"} <= set(m["versions"])
-    zero = [c["name"] for g in ("shroud", "rotor") for c in m["groups"][g]["coefficients"]
-            if c["zero_by_symmetry"]]
+    zero = [
+        c["name"]
+        for g in ("shroud", "rotor")
+        for c in m["groups"][g]["coefficients"]
+        if c["zero_by_symmetry"]
+    ]
     assert zero == ["Cy", "Cl", "Cn", "CyT"]
 
 

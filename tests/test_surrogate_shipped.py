@@ -10,8 +10,10 @@ from rotorwind.surrogate.data import Analytic
 from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.vehicle.params import default_vehicle
 
-pytestmark = pytest.mark.skipif(not (CHECKPOINT_DIR / "manifest.json").exists(),
-                                reason="no exported networks in checkpoints/ yet")
+pytestmark = pytest.mark.skipif(
+    not (CHECKPOINT_DIR / "manifest.json").exists(),
+    reason="no exported networks in checkpoints/ yet",
+)
 
 
 @pytest.fixture(scope="module")

@@ -37,7 +37,7 @@ def test_tiny_training_end_to_end(tmp_path):
     assert _shipped_state() == before  # nothing written into the shipped checkpoints
     assert {p.name for p in tmp_path.iterdir()} == {"run", "export"}
     phases = s["training"]["phases"]
-    assert [p["epochs_run"] for p in phases.values()] == [4, 4, 4]
+    assert [p["epochs_run"] for p in phases.values()] == [4, 4, 2, 2]
     assert phases["adam"]["optimizer_steps"] == 4 * 3  # 300 points / 100 per step
     cs = load_coefficient_set(tmp_path / "export")
     assert set(cs.max_errors) == set(s["coefficients"])
@@ -55,8 +55,12 @@ def test_tiny_training_end_to_end(tmp_path):
             assert f"{tag}/{name}" in scalars
     assert "val/best_max_err_pct" in scalars and "hp/test_max_err_pct" in scalars
     images = set(ea.Tags()["images"])
-    assert {"figures/shroud_slices", "figures/rotor_slices", "figures/shroud_error_map",
-            "figures/rotor_error_map"} <= images
+    assert {
+        "figures/shroud_slices",
+        "figures/rotor_slices",
+        "figures/shroud_error_map",
+        "figures/rotor_error_map",
+    } <= images
     assert len(ea.Images("figures/rotor_slices")) >= 2  # during training and at the end
     assert len(ea.Images("figures/rotor_slices")[-1].encoded_image_string) > 1000
 
@@ -68,14 +72,15 @@ def test_resume_continues_to_the_same_result(tmp_path):
     assert not half["complete"] and half["exported"] is None
     resumed = train(tiny_train_cfg(tmp_path / "b", "resume=true"))
     assert resumed["training"]["resumed_from"].endswith("last.ckpt")
-    assert resumed["training"]["phases"]["lbfgs_l4"]["epochs_run"] == 4
+    assert resumed["training"]["phases"]["lm_l4"]["epochs_run"] == 2
     a = load_coefficient_set(tmp_path / "a" / "export").stacked()
     b = load_coefficient_set(tmp_path / "b" / "export").stacked()
     for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
         assert torch.allclose(pa, pb, rtol=1e-10, atol=1e-12)
     for name, m in full["coefficients"].items():
         assert resumed["coefficients"][name]["max_err_pct"] == pytest.approx(
-            m["max_err_pct"], rel=1e-8, abs=1e-12)
+            m["max_err_pct"], rel=1e-8, abs=1e-12
+        )
 
 
 @pytest.mark.slow
@@ -85,16 +90,35 @@ def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path):
     report = verify(cfg, run_dir=tmp_path / "verify")
     assert not report["passed"] and report["derivatives_ok"]
     rows = json.loads((tmp_path / "verify" / "verify.json").read_text())["coefficients"]
-    assert [r["name"] for r in rows] == ["Cx", "Cy", "Cz", "Cl", "Cm", "Cn",
-                                         "CxT", "CyT", "CzT", "ClT", "CmT", "CnT"]
+    assert [r["name"] for r in rows] == [
+        "Cx",
+        "Cy",
+        "Cz",
+        "Cl",
+        "Cm",
+        "Cn",
+        "CxT",
+        "CyT",
+        "CzT",
+        "ClT",
+        "CmT",
+        "CnT",
+    ]
     for r in rows:
         assert {"name", "max_abs_err", "max_abs_value", "max_err_pct"} <= set(r)
     # the script exits non-zero when a network misses the target
     out = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "verify_surrogates.py"),
-         f"checkpoints={tmp_path / 'export'}", "grid_points=21",
-         f"hydra.run.dir={tmp_path / 'verify_script'}"],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "verify_surrogates.py"),
+            f"checkpoints={tmp_path / 'export'}",
+            "grid_points=21",
+            f"hydra.run.dir={tmp_path / 'verify_script'}",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
     )
     assert out.returncode == 1, out.stderr[-2000:]
     assert "FAILED" in out.stdout and (tmp_path / "verify_script" / "verify.json").is_file()
@@ -103,11 +127,21 @@ def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path):
 @pytest.mark.slow
 def test_multirun_sweep_exports_per_job(tmp_path):
     out = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "train.py"), "-m", *TINY_TRAIN,
-         "seed=0,1", f"hydra.sweep.dir={tmp_path / 'sweep'}", "threads=1"],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
+        [
+            sys.executable,
+            str(ROOT / "scripts" / "train.py"),
+            "-m",
+            *TINY_TRAIN,
+            "seed=0,1",
+            f"hydra.sweep.dir={tmp_path / 'sweep'}",
+            "threads=1",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
     )
-    assert out.returncode in (0, 1), out.stderr[-3000:]  # 1: tiny budget misses the target
+    assert out.returncode == 0, out.stderr[-3000:]  # a sweep job missing the target only reports
     for job in ("0", "1"):
         load_coefficient_set(tmp_path / "sweep" / job / "export")
 
@@ -117,10 +151,14 @@ def test_multirun_sweep_exports_per_job(tmp_path):
     [
         ("optimizer.phases.adam.epochs=-1", "optimizer.phases.adam.epochs"),
         ("optimizer.phases.adam.batch_size=0", "optimizer.phases.adam.batch_size"),
-        ("optimizer.phases.lbfgs_mse.optimizer._target_=torch.optim.Nope",
-         "optimizer.phases.lbfgs_mse.optimizer._target_"),
-        ("optimizer.phases.adam.optimizer._partial_=false",
-         "optimizer.phases.adam.optimizer._partial_"),
+        (
+            "optimizer.phases.lbfgs_mse.optimizer._target_=torch.optim.Nope",
+            "optimizer.phases.lbfgs_mse.optimizer._target_",
+        ),
+        (
+            "optimizer.phases.adam.optimizer._partial_=false",
+            "optimizer.phases.adam.optimizer._partial_",
+        ),
         ("model.hidden=[20,0]", "model.hidden"),
         ("trainer.check_val_every_n_epoch=0", "trainer.check_val_every_n_epoch"),
         ("trainer.max_epochs=5", "trainer.max_epochs"),

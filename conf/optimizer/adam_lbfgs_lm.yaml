@@ -49,3 +49,4 @@ phases:
       increase: 5.0       # -, lambda factor after a rejected step; assumed
       decrease: 3.0       # -, lambda divisor after an accepted step; assumed
       max_tries: 8        # -, damping increases per iteration before giving up; assumed
+      top_fraction: 1.0   # -, share of each network's points (largest |e|) A and b are built from; assumed

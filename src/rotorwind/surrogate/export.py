@@ -195,8 +195,8 @@ def export_networks(
             "control_inputs": list(CONTROL_INPUTS),
             "control_derivatives": der.rotor_control.tolist(),
             "derivative_step": data.spec.derivative_step,
-            "derivatives_note": "constant, by centred differences of the analytic rotor model at "
-            "the reference point (step %g)" % data.spec.derivative_step,
+            "derivatives_note": "constant, by centred differences of the analytic rotor model "
+            f"at the reference point (step {data.spec.derivative_step:g})",
         }
     )
     groups["shroud"]["derivatives_note"] = (

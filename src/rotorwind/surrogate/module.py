@@ -29,12 +29,19 @@ from torch.utils.data import DataLoader, Dataset
 
 from ..vehicle.params import VehicleParams
 from . import figures
-from .data import GROUP_INPUTS, GROUP_NAMES, GROUP_SLICE, GROUPS, DataSpec, SurrogateData
-from .data import build_data, slice_inputs
+from .data import (
+    GROUP_INPUTS,
+    GROUP_NAMES,
+    GROUP_SLICE,
+    GROUPS,
+    DataSpec,
+    SurrogateData,
+    build_data,
+    slice_inputs,
+)
 from .networks import StackedMLP, stacked_forward
 
-
-JACOBIAN_CHUNK = 4096  # points per Jacobian block in Levenberg-Marquardt (8 x 4096 x 501 doubles)
+JACOBIAN_CHUNK = 8192  # points per Jacobian block in Levenberg-Marquardt (8 x 8192 x 501 doubles)
 
 
 @dataclass(frozen=True)
@@ -213,7 +220,9 @@ class SurrogateModule(L.LightningModule):
         if ph.batch_size is None and not getattr(opt.optimizer, "uses_gradients", True):
             opt.step(
                 closure=lambda: self._losses(xn, z, ph.loss_power, full),
-                normal_equations=lambda: self._normal_equations(xn, z, ph.loss_power, full),
+                normal_equations=lambda: self._normal_equations(
+                    xn, z, ph.loss_power, full, opt.optimizer.defaults.get("top_fraction", 1.0)
+                ),
             )
             self.evals[ph.name] = opt.optimizer.n_evals
             self.steps[ph.name] += 1
@@ -268,23 +277,21 @@ class SurrogateModule(L.LightningModule):
         return xn.new_zeros(full).index_copy(0, idx, total / z.shape[1])
 
     @torch.no_grad()
-    def _normal_equations(self, xn, z, p, full):
-        """Gauss-Newton (IRLS) normal equations of mean |e|^p for BatchedLevenbergMarquardt:
-        A = (p - 1) sum w J^T J, b = sum w e J with w = |e|^(p-2), per network."""
+    def _normal_equations(self, xn, z, p, full, top_fraction=1.0):
+        """Gauss-Newton (IRLS) normal equations of mean |e|^p for BatchedLevenbergMarquardt,
+        for all networks (identity / zero rows for the untrained ones), and the losses."""
         idx = self.active_idx
-        P = self.net.n_params_per_net
-        A = xn.new_zeros(idx.numel(), P, P)
-        b = xn.new_zeros(idx.numel(), P)
-        step = min(self.chunk_size, JACOBIAN_CHUNK)
-        for xc, zc in zip(xn.split(step, 1), z.split(step, 1), strict=True):
-            zz, J = self.net.jacobian(xc, idx)
-            e = zz - zc
-            Jw = J if p == 2 else J * e.abs().pow(p - 2).unsqueeze(-1)
-            A.baddbmm_(Jw.transpose(1, 2), J)
-            b += torch.bmm(Jw.transpose(1, 2), e.unsqueeze(-1)).squeeze(-1)
+        A, b, loss = self.net.gauss_newton(
+            xn, z, p, idx, min(self.chunk_size, JACOBIAN_CHUNK), top_fraction
+        )
+        P = A.shape[-1]
         A_full = torch.eye(P, dtype=A.dtype).expand(full, P, P).clone()
-        A_full[idx] = A * (p - 1)
-        return A_full, xn.new_zeros(full, P).index_copy(0, idx, b)
+        A_full[idx] = A
+        return (
+            A_full,
+            xn.new_zeros(full, P).index_copy(0, idx, b),
+            xn.new_zeros(full).index_copy(0, idx, loss),
+        )
 
     def _is_val_epoch(self) -> bool:
         every = getattr(self.trainer, "check_val_every_n_epoch", 1) or 1

@@ -158,26 +158,89 @@ class StackedMLP(nn.Module):
     def _ordered(self):
         return list(self.parameters())  # layer by layer, weight then bias
 
-    def jacobian(self, xn: torch.Tensor, index: torch.Tensor | None = None):
-        """Raw outputs z (m, B) and their Jacobians dz/dtheta (m, B, P) per sample, in the
-        order of `flat_parameters` (= `parameters()`), by backpropagation written out."""
+    def _selected(self, index):
         ws, bs = self.weights, self.biases
         if index is not None:
             ws = [w.index_select(0, index) for w in ws]
             bs = [b.index_select(0, index) for b in bs]
-        hs = [xn]  # inputs of each layer
+        return ws, bs
+
+    @staticmethod
+    def _layer_inputs(xn, ws, bs):
+        hs = [xn]  # input of each layer
         for w, b in zip(ws[:-1], bs[:-1], strict=True):
             hs.append(torch.tanh(torch.baddbmm(b, hs[-1], w)))
-        z = torch.baddbmm(bs[-1], hs[-1], ws[-1]).squeeze(-1)
-        m, n = z.shape
-        delta = torch.ones_like(z).unsqueeze(
-            -1
-        )  # dz / d(pre-activation of the layer), (m, B, fan_out)
-        blocks = []
+        return hs, torch.baddbmm(bs[-1], hs[-1], ws[-1]).squeeze(-1)
+
+    @staticmethod
+    def _fill_jacobian(hs, ws, delta, out):
+        """Write d(scale * z)/dtheta into out (m, B, P), delta: (m, B, 1) row scale."""
+        m, n = delta.shape[:2]
+        offsets, o = [], 0
+        for w in ws:
+            offsets.append(o)
+            o += w[0].numel() + w.shape[-1]
         for i in range(len(ws) - 1, -1, -1):
-            h = hs[i]
-            blocks.append(delta)  # bias block
-            blocks.append((h.unsqueeze(-1) * delta.unsqueeze(-2)).reshape(m, n, -1))  # weight
+            h, (fi, fo), o = hs[i], ws[i].shape[1:], offsets[i]
+            torch.mul(
+                h.unsqueeze(-1),
+                delta.unsqueeze(-2),
+                out=out[:, :, o : o + fi * fo].unflatten(-1, (fi, fo)),
+            )
+            out[:, :, o + fi * fo : o + fi * fo + fo] = delta
             if i > 0:
                 delta = torch.bmm(delta, ws[i].transpose(1, 2)) * (1 - h * h)
-        return z, torch.cat(blocks[::-1], -1)
+        return out
+
+    @torch.no_grad()
+    def jacobian(self, xn: torch.Tensor, index: torch.Tensor | None = None):
+        """Raw outputs z (m, B) and their Jacobians dz/dtheta (m, B, P) per sample, in the
+        order of `flat_parameters` (= `parameters()`), by backpropagation written out."""
+        ws, bs = self._selected(index)
+        hs, z = self._layer_inputs(xn, ws, bs)
+        out = xn.new_empty(*z.shape, self.n_params_per_net)
+        return z, self._fill_jacobian(hs, ws, torch.ones_like(z).unsqueeze(-1), out)
+
+    @torch.no_grad()
+    def gauss_newton(
+        self, xn, z_target, p: float, index=None, chunk: int = 4096, top_fraction: float = 1.0
+    ):
+        """Gauss-Newton (IRLS) normal equations of mean |e|^p, e = z - z_target, per network:
+        A = (p - 1) sum w J^T J, b = sum w e J, w = |e|^(p-2); also the losses (m,).
+
+        J is formed chunk by chunk, scaled by sqrt(w) in place (one buffer, no copies).
+        top_fraction < 1 builds A and b from each network's largest-|e| points only (for p > 2
+        they carry most of the weight); the losses are always over all points.
+        """
+        ws, bs = self._selected(index)
+        m, n = z_target.shape
+        loss = xn.new_zeros(m)
+        if top_fraction < 1.0:
+            e_all = torch.cat(
+                [
+                    self._layer_inputs(xc, ws, bs)[1] - zc
+                    for xc, zc in zip(xn.split(chunk, 1), z_target.split(chunk, 1), strict=True)
+                ],
+                1,
+            )
+            loss = (e_all.abs().pow(p) if p != 2 else e_all * e_all).mean(1)
+            k = max(1, int(round(top_fraction * n)))
+            top = e_all.abs().topk(k, dim=1, sorted=False).indices
+            xn = torch.gather(xn, 1, top.unsqueeze(-1).expand(-1, -1, xn.shape[-1]))
+            z_target = torch.gather(z_target, 1, top)
+        P = self.n_params_per_net
+        A = xn.new_zeros(m, P, P)
+        b = xn.new_zeros(m, P)
+        buf = xn.new_empty(m, min(chunk, xn.shape[1]), P)
+        total = xn.new_zeros(m)
+        for xc, zc in zip(xn.split(chunk, 1), z_target.split(chunk, 1), strict=True):
+            hs, zz = self._layer_inputs(xc, ws, bs)
+            e = zz - zc
+            sw = e.abs().pow((p - 2) / 2) if p != 2 else torch.ones_like(e)  # sqrt(w)
+            total += (e.abs().pow(p) if p != 2 else e * e).sum(1)
+            J = self._fill_jacobian(hs, ws, sw.unsqueeze(-1), buf[:, : e.shape[1]])
+            A.baddbmm_(J.transpose(1, 2), J)
+            b += torch.bmm(J.transpose(1, 2), (sw * e).unsqueeze(-1)).squeeze(-1)
+        if top_fraction >= 1.0:
+            loss = total / n
+        return A * (p - 1), b, loss

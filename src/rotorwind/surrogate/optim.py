@@ -165,15 +165,17 @@ class BatchedLBFGS(Optimizer):
 class BatchedLevenbergMarquardt(Optimizer):
     """Levenberg-Marquardt per network for losses mean |e|^p (Gauss-Newton / IRLS).
 
-    `step(closure, normal_equations)`: normal_equations() returns (A (n_nets, P, P), b (n_nets,
-    P)) at the current parameters, with A = (p - 1) sum w J^T J and b = sum w e J, w = |e|^(p-2)
-    (the Gauss-Newton model of the loss up to a common factor); closure() returns the per-network
-    losses (no gradients needed).  Each network solves (A + lambda mean(diag A) I) delta = -b,
-    keeps the step if its loss drops (lambda /= decrease) and otherwise retries with
-    lambda *= increase, independently of the others.
+    `step(closure, normal_equations)`: normal_equations() returns (A (n_nets, P, P),
+    b (n_nets, P)[, losses (n_nets,)]) at the current parameters, with A = (p - 1) sum w J^T J
+    and b = sum w e J, w = |e|^(p-2) (the Gauss-Newton model of the loss up to a common factor);
+    closure() returns the per-network losses (no gradients needed).  Each network solves
+    (A + lambda mean(diag A) I) delta = -b, keeps the step if its loss drops (lambda /=
+    decrease) and otherwise retries with lambda *= increase, independently of the others.
 
     The full-batch Gauss-Newton matrix of a 501-parameter network costs ~20x an L-BFGS
-    iteration but converges much further: it is the polishing phase.
+    iteration but converges much further: it is the polishing phase.  `top_fraction` is read by
+    the caller that builds the normal equations (`StackedMLP.gauss_newton`): the share of each
+    network's points, those of largest |e|, that A and b are built from.
     """
 
     uses_gradients = False
@@ -185,11 +187,21 @@ class BatchedLevenbergMarquardt(Optimizer):
         increase: float = 5.0,
         decrease: float = 3.0,
         max_tries: int = 8,
+        top_fraction: float = 1.0,
     ):
         if damping <= 0 or increase <= 1 or decrease <= 1 or max_tries < 1:
             raise ValueError("need damping > 0, increase > 1, decrease > 1, max_tries >= 1")
+        if not 0.0 < top_fraction <= 1.0:
+            raise ValueError(f"top_fraction must be in (0, 1], got {top_fraction}")
         super().__init__(
-            params, dict(damping=damping, increase=increase, decrease=decrease, max_tries=max_tries)
+            params,
+            dict(
+                damping=damping,
+                increase=increase,
+                decrease=decrease,
+                max_tries=max_tries,
+                top_fraction=top_fraction,
+            ),
         )
         self._params = self.param_groups[0]["params"]
         n = {p.shape[0] for p in self._params}
@@ -216,9 +228,13 @@ class BatchedLevenbergMarquardt(Optimizer):
             st["n_evals"] = 0
         lam = st["lambda"]
         self._assign(theta)
-        A, b = normal_equations()
-        f = closure().detach().reshape(self.n_nets).clone()
-        st["n_evals"] += 1
+        neq = normal_equations()
+        A, b = neq[0], neq[1]
+        if len(neq) > 2:  # the losses at the current point came with the normal equations
+            f = neq[2].detach().reshape(self.n_nets).clone()
+        else:
+            f = closure().detach().reshape(self.n_nets).clone()
+            st["n_evals"] += 1
         eye = torch.eye(A.shape[-1], dtype=A.dtype, device=A.device)
         scale = A.diagonal(0, 1, 2).mean(-1).clamp_min(1e-300)[:, None, None]
         done = torch.zeros_like(f, dtype=torch.bool)

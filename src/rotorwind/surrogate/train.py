@@ -53,7 +53,9 @@ def _partial(node, name):
     try:
         return instantiate(node)
     except (InstantiationException, ImportError, AttributeError, TypeError) as exc:
-        raise ConfigError(f"{name}._target_", f"cannot instantiate {node['_target_']!r}: {exc}")
+        raise ConfigError(
+            f"{name}._target_", f"cannot instantiate {node['_target_']!r}: {exc}"
+        ) from exc
 
 
 def parse_model(cfg) -> dict:
@@ -180,7 +182,7 @@ def train(cfg) -> dict:
     Returns a summary: wall times, epochs / optimiser steps / loss evaluations per phase, the
     held-out max errors per coefficient, whether all met the target, the export path.
     """
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     cfg = C.to_plain(cfg)
     # ---- validate everything first ---------------------------------------------------------
     P = VehicleParams.from_config(C.get(cfg, "vehicle"))
@@ -330,6 +332,9 @@ def train(cfg) -> dict:
     summary = {
         "run_dir": str(run_dir),
         "wall_time_s": time.perf_counter() - t_start,
+        # CPU seconds of this process, all threads: ~threads x wall time on an idle machine;
+        # a wall time much above cpu_time_s / threads means other processes took the cores
+        "cpu_time_s": time.process_time() - cpu_start,
         "complete": bool(complete),
         "passed": bool(passed),
         "target_pct": target,

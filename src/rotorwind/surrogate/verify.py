@@ -20,8 +20,16 @@ from .. import config as C
 from ..errors import ConfigError
 from ..vehicle.params import VehicleParams
 from .coefficient_set import reference_point
-from .data import GROUP_INPUTS, GROUP_NAMES, GROUPS, Analytic, NearOp, grid_box, uniform_box
-from .data import compute_derivatives
+from .data import (
+    GROUP_INPUTS,
+    GROUP_NAMES,
+    GROUPS,
+    Analytic,
+    NearOp,
+    compute_derivatives,
+    grid_box,
+    uniform_box,
+)
 
 MIN_SAMPLES = 100_000
 
