@@ -26,7 +26,7 @@ callbacks:
     mode: min
     save_top_k: 1
     save_last: true                 # last.ckpt: what resume=true restarts from
-    every_n_epochs: 100             # epochs between checkpoint writes, a multiple of trainer.check_val_every_n_epoch; assumed
+    every_n_epochs: 50              # epochs between checkpoint writes, a multiple of trainer.check_val_every_n_epoch; assumed
     filename: best
     auto_insert_metric_name: false
   early_stopping:

@@ -5,8 +5,8 @@
 #   runs one independent L-BFGS per network (own history, own line search);
 # - Levenberg-Marquardt on mean |e|^4 (Gauss-Newton / IRLS, full batch) polishes: the 4th power
 #   weights the worst points (the target is a max error) and the exact Gauss-Newton matrix of
-#   each 501-parameter network converges where L-BFGS stalls (it halves the max errors that
-#   1250 more L-BFGS iterations leave, in 50 iterations).
+#   each 501-parameter network converges where L-BFGS stalls (worst held-out error: 0.96 %
+#   after 1250 more L-BFGS iterations on |e|^4, 0.40 % after 50 LM iterations, 0.17 % after 100).
 chunk_size: 10000         # points per forward/backward chunk of a full-batch evaluation (cache); assumed
 phases:
   adam:
@@ -39,7 +39,7 @@ phases:
       _partial_: true
       history_size: 50    # assumed
   lm_l4:
-    epochs: 50            # Levenberg-Marquardt iterations (one per epoch, full batch); assumed
+    epochs: 100           # Levenberg-Marquardt iterations (one per epoch, full batch); assumed
     batch_size: null
     loss_power: 4         # -, mean |e|^4 (IRLS weights e^2); assumed
     optimizer:
@@ -49,4 +49,3 @@ phases:
       increase: 5.0       # -, lambda factor after a rejected step; assumed
       decrease: 3.0       # -, lambda divisor after an accepted step; assumed
       max_tries: 8        # -, damping increases per iteration before giving up; assumed
-      top_fraction: 1.0   # -, share of each network's points (largest |e|) A and b are built from; assumed

@@ -153,3 +153,48 @@ def hold_last(x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     idx = torch.where(valid.cumsum(1) == 0, first, idx)
     filled = torch.gather(x, 1, idx.unsqueeze(-1).expand(-1, -1, x.shape[-1]))
     return torch.nan_to_num(filled)
+
+
+def envelope_counter(model):
+    """The network model's out-of-box counter, reset for a new run (None for other models)."""
+    env = getattr(model.loads, "envelope", None)
+    if env is not None:
+        env.reset()
+    return env
+
+
+def finish(
+    name: str,
+    b: Batch,
+    wind: np.ndarray,
+    wall: float,
+    env,
+    config: dict,
+    per_flight: list[dict],
+    shared: dict,
+    extra: list[dict] | None = None,
+):
+    """One WindEstimate per flight of the batch, with the diagnostics both estimators share
+    (wall time, batch size, out-of-box counts; warns once when there were any)."""
+    if env is not None:
+        env.warn_if_needed(name.upper())
+    envelope = dict(env.outside) if env is not None else {}
+    valid = b.valid.numpy()
+    return [
+        WindEstimate(
+            name,
+            b.t,
+            wind[i],
+            valid[i],
+            diagnostics={
+                "wall_time_s": wall,
+                "batch_size": len(wind),
+                **per_flight[i],
+                "envelope_outside": envelope,
+                **shared,
+            },
+            config=config,
+            extra={} if extra is None else extra[i],
+        )
+        for i in range(len(wind))
+    ]

@@ -53,7 +53,7 @@ from scipy.linalg import solve_continuous_are
 from .. import config as C
 from ..errors import ConfigError, RotorwindError
 from ..vehicle.linear import batched_jacobian
-from .base import Batch, WindEstimate, hold_last
+from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 
 WIND_MODELS = ("random_walk", "gauss_markov")
 JACOBIANS = ("autograd", "central_difference")
@@ -227,9 +227,7 @@ class KalmanBucyFilter:
 
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
         start = time.perf_counter()
-        env = getattr(self.model.loads, "envelope", None)
-        if env is not None:
-            env.reset()
+        env = envelope_counter(self.model)
         self.set_sample_time(b.dt)
         z = hold_last(b.meas, b.valid)
         u = hold_last(b.controls, b.valid)
@@ -240,30 +238,24 @@ class KalmanBucyFilter:
             else:
                 out = self._sequential(b, z, u, scales)
         wind, pvar, innov, refreshes, info = out
-        wall = time.perf_counter() - start
-        if env is not None:
-            env.warn_if_needed("EKF")
-        envelope = dict(env.outside) if env is not None else {}
-        ok = b.valid.numpy()
-        return [
-            WindEstimate(
-                "ekf",
-                b.t,
-                wind[i],
-                ok[i],
-                diagnostics={
-                    "wall_time_s": wall,
-                    "batch_size": len(wind),
-                    "refreshes": int(refreshes[i]),
-                    "innovation_rms": float(np.sqrt(np.mean(innov[i] ** 2))),
-                    "envelope_outside": envelope,
-                    **info,
-                },
-                config=asdict(self.cfg),
-                extra={"wind_var": pvar[i]},
-            )
+        per = [
+            {
+                "refreshes": int(refreshes[i]),
+                "innovation_rms": float(np.sqrt(np.mean(innov[i] ** 2))),
+            }
             for i in range(len(wind))
         ]
+        return finish(
+            "ekf",
+            b,
+            wind,
+            time.perf_counter() - start,
+            env,
+            asdict(self.cfg),
+            per,
+            info,
+            [{"wind_var": pvar[i]} for i in range(len(wind))],
+        )
 
     def _sequential(self, b: Batch, z, u, scales):
         """The reference: Eq. (35) sample by sample with RK4, gains refreshed on the way."""

@@ -38,7 +38,7 @@ import torch
 
 from .. import config as C
 from ..errors import ConfigError, RotorwindError
-from .base import Batch, WindEstimate, hold_last
+from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian
 
 COSTATES = ("literal", "leaky", "algebraic")
@@ -286,9 +286,7 @@ class VariationalEstimator:
     # -- public ----------------------------------------------------------------------------------
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
         start = time.perf_counter()
-        env = getattr(self.model.loads, "envelope", None)
-        if env is not None:
-            env.reset()
+        env = envelope_counter(self.model)
         x, u, z = (hold_last(v, b.valid) for v in (b.state, b.controls, b.meas))
         with torch.enable_grad():
             solve = self._parallel if self._use_parallel(b) else self._sequential
@@ -300,25 +298,8 @@ class VariationalEstimator:
                 f"VT: non-finite wind estimate from t = {b.t[n]:.3f} s (the "
                 "log leaves the model's domain there)"
             )
-        if env is not None:
-            env.warn_if_needed("VT")
-        envelope = dict(env.outside) if env is not None else {}
-        valid = b.valid.numpy()
-        return [
-            WindEstimate(
-                "vt",
-                b.t,
-                wind[i],
-                valid[i],
-                diagnostics={
-                    "wall_time_s": wall,
-                    "batch_size": len(wind),
-                    "residual_rms_mps2": float(np.sqrt(np.mean(rnorm[i] ** 2))),
-                    "envelope_outside": envelope,
-                    **info,
-                    "solver": "parallel" if self._use_parallel(b) else "sequential",
-                },
-                config=asdict(self.cfg),
-            )
-            for i in range(len(wind))
+        per = [
+            {"residual_rms_mps2": float(np.sqrt(np.mean(rnorm[i] ** 2)))} for i in range(len(wind))
         ]
+        solver = "parallel" if self._use_parallel(b) else "sequential"
+        return finish("vt", b, wind, wall, env, asdict(self.cfg), per, {**info, "solver": solver})

@@ -18,9 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import platform
-import tempfile
 from dataclasses import asdict
 from datetime import UTC, datetime
 from importlib import metadata
@@ -28,6 +26,7 @@ from pathlib import Path
 
 import torch
 
+from ..atomic import atomic_write
 from ..errors import CheckpointError
 from ..paths import CHECKPOINT_DIR
 from ..vehicle.coefficients import ROTOR_NAMES, ROTOR_RATE_INPUTS, SHROUD_NAMES, SHROUD_RATE_INPUTS
@@ -72,19 +71,7 @@ def _sha256(path: Path) -> str:
 
 
 def _atomic_write_bytes(path: Path, blob: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; exports are ordinary files
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(blob)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, lambda fh: fh.write(blob))
 
 
 def group_tensors(net: StackedMLP, group: str, start: int) -> dict:

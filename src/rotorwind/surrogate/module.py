@@ -220,9 +220,7 @@ class SurrogateModule(L.LightningModule):
         if ph.batch_size is None and not getattr(opt.optimizer, "uses_gradients", True):
             opt.step(
                 closure=lambda: self._losses(xn, z, ph.loss_power, full),
-                normal_equations=lambda: self._normal_equations(
-                    xn, z, ph.loss_power, full, opt.optimizer.defaults.get("top_fraction", 1.0)
-                ),
+                normal_equations=lambda: self._normal_equations(xn, z, ph.loss_power, full),
             )
             self.evals[ph.name] = opt.optimizer.n_evals
             self.steps[ph.name] += 1
@@ -277,13 +275,11 @@ class SurrogateModule(L.LightningModule):
         return xn.new_zeros(full).index_copy(0, idx, total / z.shape[1])
 
     @torch.no_grad()
-    def _normal_equations(self, xn, z, p, full, top_fraction=1.0):
+    def _normal_equations(self, xn, z, p, full):
         """Gauss-Newton (IRLS) normal equations of mean |e|^p for BatchedLevenbergMarquardt,
         for all networks (identity / zero rows for the untrained ones), and the losses."""
         idx = self.active_idx
-        A, b, loss = self.net.gauss_newton(
-            xn, z, p, idx, min(self.chunk_size, JACOBIAN_CHUNK), top_fraction
-        )
+        A, b, loss = self.net.gauss_newton(xn, z, p, idx, min(self.chunk_size, JACOBIAN_CHUNK))
         P = A.shape[-1]
         A_full = torch.eye(P, dtype=A.dtype).expand(full, P, P).clone()
         A_full[idx] = A

@@ -202,45 +202,23 @@ class StackedMLP(nn.Module):
         return z, self._fill_jacobian(hs, ws, torch.ones_like(z).unsqueeze(-1), out)
 
     @torch.no_grad()
-    def gauss_newton(
-        self, xn, z_target, p: float, index=None, chunk: int = 4096, top_fraction: float = 1.0
-    ):
+    def gauss_newton(self, xn, z_target, p: float, index=None, chunk: int = 4096):
         """Gauss-Newton (IRLS) normal equations of mean |e|^p, e = z - z_target, per network:
         A = (p - 1) sum w J^T J, b = sum w e J, w = |e|^(p-2); also the losses (m,).
-
-        J is formed chunk by chunk, scaled by sqrt(w) in place (one buffer, no copies).
-        top_fraction < 1 builds A and b from each network's largest-|e| points only (for p > 2
-        they carry most of the weight); the losses are always over all points.
-        """
+        J is formed chunk by chunk, scaled by sqrt(w) in place (one buffer, no copies)."""
         ws, bs = self._selected(index)
         m, n = z_target.shape
-        loss = xn.new_zeros(m)
-        if top_fraction < 1.0:
-            e_all = torch.cat(
-                [
-                    self._layer_inputs(xc, ws, bs)[1] - zc
-                    for xc, zc in zip(xn.split(chunk, 1), z_target.split(chunk, 1), strict=True)
-                ],
-                1,
-            )
-            loss = (e_all.abs().pow(p) if p != 2 else e_all * e_all).mean(1)
-            k = max(1, int(round(top_fraction * n)))
-            top = e_all.abs().topk(k, dim=1, sorted=False).indices
-            xn = torch.gather(xn, 1, top.unsqueeze(-1).expand(-1, -1, xn.shape[-1]))
-            z_target = torch.gather(z_target, 1, top)
         P = self.n_params_per_net
         A = xn.new_zeros(m, P, P)
         b = xn.new_zeros(m, P)
-        buf = xn.new_empty(m, min(chunk, xn.shape[1]), P)
-        total = xn.new_zeros(m)
+        loss = xn.new_zeros(m)
+        buf = xn.new_empty(m, min(chunk, n), P)
         for xc, zc in zip(xn.split(chunk, 1), z_target.split(chunk, 1), strict=True):
             hs, zz = self._layer_inputs(xc, ws, bs)
             e = zz - zc
             sw = e.abs().pow((p - 2) / 2) if p != 2 else torch.ones_like(e)  # sqrt(w)
-            total += (e.abs().pow(p) if p != 2 else e * e).sum(1)
+            loss += (e.abs().pow(p) if p != 2 else e * e).sum(1)
             J = self._fill_jacobian(hs, ws, sw.unsqueeze(-1), buf[:, : e.shape[1]])
             A.baddbmm_(J.transpose(1, 2), J)
             b += torch.bmm(J.transpose(1, 2), (sw * e).unsqueeze(-1)).squeeze(-1)
-        if top_fraction >= 1.0:
-            loss = total / n
-        return A * (p - 1), b, loss
+        return A * (p - 1), b, loss / n

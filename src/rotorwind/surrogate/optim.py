@@ -173,9 +173,8 @@ class BatchedLevenbergMarquardt(Optimizer):
     decrease) and otherwise retries with lambda *= increase, independently of the others.
 
     The full-batch Gauss-Newton matrix of a 501-parameter network costs ~20x an L-BFGS
-    iteration but converges much further: it is the polishing phase.  `top_fraction` is read by
-    the caller that builds the normal equations (`StackedMLP.gauss_newton`): the share of each
-    network's points, those of largest |e|, that A and b are built from.
+    iteration but converges much further: it is the polishing phase.  (Building A from a subset
+    of the points, even each network's largest-|e| quarter, was tried: it stalls.)
     """
 
     uses_gradients = False
@@ -187,12 +186,9 @@ class BatchedLevenbergMarquardt(Optimizer):
         increase: float = 5.0,
         decrease: float = 3.0,
         max_tries: int = 8,
-        top_fraction: float = 1.0,
     ):
         if damping <= 0 or increase <= 1 or decrease <= 1 or max_tries < 1:
             raise ValueError("need damping > 0, increase > 1, decrease > 1, max_tries >= 1")
-        if not 0.0 < top_fraction <= 1.0:
-            raise ValueError(f"top_fraction must be in (0, 1], got {top_fraction}")
         super().__init__(
             params,
             dict(
@@ -200,7 +196,6 @@ class BatchedLevenbergMarquardt(Optimizer):
                 increase=increase,
                 decrease=decrease,
                 max_tries=max_tries,
-                top_fraction=top_fraction,
             ),
         )
         self._params = self.param_groups[0]["params"]
