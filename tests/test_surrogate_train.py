@@ -1,14 +1,16 @@
 """End to end on a tiny budget: the real Hydra config and Lightning Trainer, into tmp_path."""
 
 import json
+import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
 from surrogate_fixtures import TINY_TRAIN, compose_train, compose_verify, tiny_train_cfg
 
-from rotorwind.errors import ConfigError
+from rotorwind.errors import CheckpointError, ConfigError
 from rotorwind.paths import CHECKPOINT_DIR, ROOT
 from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.surrogate.train import train
@@ -176,3 +178,21 @@ def test_bad_config_is_refused_at_start(tmp_path, override, key):
         train(cfg)
     assert err.value.key == key
     assert not (tmp_path / "run").exists()  # refused before any work
+
+
+class _Payload:
+    def __init__(self, flag):
+        self.flag = flag
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.flag),))
+
+
+def test_resume_from_a_pickle_with_code_is_refused(tmp_path):
+    bad = tmp_path / "last.ckpt"
+    flag = tmp_path / "code_ran"
+    bad.write_bytes(pickle.dumps({"state_dict": _Payload(flag), "epoch": 3}))
+    cfg = compose_train([f"run_dir={tmp_path / 'run'}", f"ckpt_path={bad}"])
+    with pytest.raises(CheckpointError, match="cannot be read safely"):
+        train(cfg)
+    assert not flag.exists()

@@ -16,7 +16,7 @@ from pathlib import Path
 import torch
 
 from .. import config as C
-from ..errors import ConfigError
+from ..errors import CheckpointError, ConfigError
 from ..paths import CHECKPOINT_DIR
 from ..vehicle.params import VehicleParams
 from .data import GROUP_NAMES, GROUP_SLICE, GROUPS, NAMES, DataSpec
@@ -159,6 +159,22 @@ def find_last_checkpoint(run_dir: Path) -> Path:
     return candidates[-1]
 
 
+def check_lightning_checkpoint(path: Path) -> None:
+    """Refuse a resume checkpoint that the safe unpickler cannot read (code in a pickle, a
+    corrupt file) before any work; Lightning then reads it with weights_only=True too."""
+    import pickle
+
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError) as exc:
+        raise CheckpointError(
+            f"resume checkpoint {path} cannot be read safely (weights_only=True; pickled code "
+            f"or a corrupt file is refused): {exc}"
+        ) from exc
+    if not isinstance(ck, dict) or "state_dict" not in ck or "epoch" not in ck:
+        raise CheckpointError(f"resume checkpoint {path} is not a Lightning checkpoint")
+
+
 def measure(net, data, target_pct: float) -> dict:
     """Max errors of the 12 networks on the held-out test set and grid (never trained on)."""
     out = {}
@@ -228,6 +244,8 @@ def train(cfg) -> dict:
             raise ConfigError("ckpt_path", f"no checkpoint file at {ckpt}")
     else:
         ckpt = None
+    if ckpt is not None:
+        check_lightning_checkpoint(ckpt)
 
     # ---- build ---------------------------------------------------------------------------
     from hydra.utils import instantiate
