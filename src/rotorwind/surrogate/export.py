@@ -128,14 +128,9 @@ def export_networks(
     tensors["rotor.control_derivatives"] = der.rotor_control
     tensors["shroud.rate_derivatives"] = der.shroud_rate
     tensors = {k: v.detach().to(torch.float64).contiguous().clone() for k, v in tensors.items()}
-    blob = save(
-        tensors,
-        metadata={
-            "format": FORMAT,
-            "format_version": str(FORMAT_VERSION),
-            "vehicle_digest": data.vehicle_digest,
-        },
-    )
+    # No safetensors metadata: its header would list it in random (hash-map) order, and the
+    # same networks must give the same bytes; the manifest carries the description.
+    blob = save(tensors)
     sha = hashlib.sha256(blob).hexdigest()
     weights = out_dir / f"surrogates_{sha[:12]}.safetensors"
     _atomic_write_bytes(weights, blob)
