@@ -66,8 +66,11 @@ def noisy():
 
 
 def _both(model, logs, **cfg):
-    """(sequential, parallel) estimates of the logs, one batch each."""
+    """(sequential, parallel) estimates of the logs, one batch each.  The paper's refresh rule
+    (no noise floor) unless cfg says otherwise: it refreshes every few samples on noisy rates,
+    the hardest case for the parallel solver's refresh bookkeeping."""
     batch = stack_logs(logs, "state", "state")
+    cfg = {"refresh_noise_floor": 0.0, **cfg}
     out = []
     for solver in ("sequential", "parallel"):
         est = KalmanBucyFilter(
@@ -140,11 +143,38 @@ def test_batched_flights_refresh_on_their_own(model, noisy):
     [
         {"wind_model": "gauss_markov", "gauss_markov_time": 2.0},
         {"measurement_intensity": "sigma2", "refresh_threshold": 0.02},
+        {"refresh_noise_floor": 3.0},
     ],
 )
 def test_parallel_equals_sequential_other_settings(model, noisy, cfg):
     seq, par = _both(model, noisy.slice(0.0, 1.5), **cfg)
     _assert_same(seq, par)
+
+
+def test_noise_floor_sets_the_refresh_references(model, noisy):
+    """Rates: the paper's 5 % of 0.01 V_f / D is ~0.3 rate sigma; the floor lifts the rate
+    references to floor * sigma / threshold and leaves the larger ones (velocities, angles,
+    wind) alone.  On noisy data it cuts the refreshes and barely moves the estimate."""
+    x0 = torch.as_tensor(noisy.state[0])
+    u0 = torch.as_tensor(noisy.controls[0])
+    scales = {}
+    for floor in (0.0, 3.0):
+        cfg = EKFConfig(state_sigma=PAPER_STATE_SIGMA, refresh_noise_floor=floor)
+        scales[floor] = KalmanBucyFilter(model, cfg)._scales(x0, u0)
+    assert np.allclose(scales[3.0][6:9], 3.0 * 0.03 / 0.05)
+    assert np.array_equal(scales[3.0][:6], scales[0.0][:6])
+    assert np.array_equal(scales[3.0][9:], scales[0.0][9:])
+    assert scales[0.0][6] * 0.05 < 0.03  # the paper's rule refreshes on rate noise
+    batch = stack_logs(noisy.slice(0.0, 2.0), "state", "state")
+    est = {
+        floor: KalmanBucyFilter(
+            model, EKFConfig(state_sigma=PAPER_STATE_SIGMA, refresh_noise_floor=floor)
+        ).estimate_batch(batch)[0]
+        for floor in (0.0, 3.0)
+    }
+    assert est[3.0].diagnostics["refreshes"] < est[0.0].diagnostics["refreshes"] / 5
+    diff = est[3.0].wind - est[0.0].wind
+    assert np.sqrt(np.mean(diff**2)) < 0.05 * est[0.0].wind.std(0).max()  # << the noise
 
 
 def test_central_differences_agree_to_their_round_off(model, noisy):

@@ -13,7 +13,9 @@ problem has its stabilising solution.
 
 K, A, H are refreshed when any state (velocities, angles, rates, wind estimate) moves more than
 `refresh_threshold` of its reference value (V_f for velocities and wind, pi/2 for angles,
-0.01 V_f / D for rates) from the last linearisation point.  Eq. (35) is integrated with RK4 at
+0.01 V_f / D for rates) from the last linearisation point, or, where that is larger,
+`refresh_noise_floor` sigmas of the state's sensor (3 by default; 0 is the paper's rule, which
+on noisy rates refreshes every few samples for nothing).  Eq. (35) is integrated with RK4 at
 the log rate; measurements at the half step are linearly interpolated, controls held.
 R is the measurement-noise intensity of the continuous filter: sigma^2 dt for samples of
 variance sigma^2 every dt (configurable, `measurement_intensity`).  A sample
@@ -66,11 +68,12 @@ class EKFConfig:
     state_sigma: tuple  # 12 measurement sigmas (R = sigma^2)
     turbulence_sigma: tuple = (0.2, 0.2, 0.2)  # m/s, V of Eq. (33)
     wind_model: str = "random_walk"
-    wind_process_sigma: float = 0.5  # m/s/sqrt(s): sqrt of the wind-state noise intensity
+    wind_process_sigma: float = 2.0  # m/s/sqrt(s): sqrt of the wind-state noise intensity
     gauss_markov_time: float = 10.0  # s, T_w of the first-order Gauss-Markov wind model
     state_process_sigma: tuple = (1e-3,) * 3 + (1e-4,) * 3 + (0.3,) * 3 + (1e-2,) * 3
     refresh_threshold: float = 0.05  # paper: 5 %
     rate_ref_factor: float = 0.01  # rate reference = factor * V_f / D (as the LQR)
+    refresh_noise_floor: float = 3.0  # drift below this many sensor sigmas never refreshes
     jacobian: str = "autograd"
     measurement_intensity: str = "sigma2_dt"
     initial_state: str = "measurement"  # measurement | truth (paper: x_e(0) = x(0), if known)
@@ -107,6 +110,7 @@ class EKFConfig:
             ),
             refresh_threshold=C.positive(cfg, "refresh_threshold", prefix),
             rate_ref_factor=C.positive(cfg, "rate_ref_factor", prefix),
+            refresh_noise_floor=C.number(cfg, "refresh_noise_floor", prefix, lo=0.0),
             jacobian=jac,
             measurement_intensity=intensity,
             initial_state=_choice(cfg, "initial_state", ("truth", "measurement"), prefix),
@@ -220,10 +224,19 @@ class KalmanBucyFilter:
 
     # -- filter --------------------------------------------------------------------------------
     def _scales(self, x0, u0):
+        """Reference values of the refresh test's 12 quantities (u, v, w, angles, rates, wind).
+
+        The paper's references (V_f, pi/2, 0.01 V_f / D, V_f) are raised to
+        floor * sigma / threshold where the sensor noise is larger: a drift the size of the
+        noise is no change of operating point, and refreshing on it (the paper's 5 % of the
+        rate reference is ~0.3 of the rate noise) only costs time.
+        """
         with torch.no_grad():
             vf = float(self.model.evaluate(x0, u0, torch.zeros(3, dtype=x0.dtype))[2]["Vf"])
         rate = self.cfg.rate_ref_factor * vf / self.model.params.diameter
-        return np.array([vf] * 3 + [math.pi / 2] * 3 + [rate] * 3 + [vf] * 3)
+        paper = np.array([vf] * 3 + [math.pi / 2] * 3 + [rate] * 3 + [vf] * 3)
+        sigma = np.concatenate([np.asarray(self.cfg.state_sigma[:9]), np.zeros(3)])
+        return np.maximum(paper, self.cfg.refresh_noise_floor * sigma / self.cfg.refresh_threshold)
 
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
         start = time.perf_counter()
