@@ -12,7 +12,7 @@ from hydra import compose, initialize_config_dir
 from rotorwind.evaluation.aggregate import aggregate, interval
 from rotorwind.evaluation.evaluate import evaluate
 from rotorwind.evaluation.metrics import error_stats, step_response, window_mask
-from rotorwind.evaluation.report import write_report
+from rotorwind.evaluation.report import miss_reason, write_report
 from rotorwind.paths import CONF_DIR
 
 
@@ -78,6 +78,31 @@ def test_evaluate_end_to_end_shortened(tmp_path):
     res["cases"]["case3"]["vt"]["mean_err_mps"][0] = 123.456
     write_report(res, cfg.paper, tmp_path / "report2.md")
     assert "123.4560" in (tmp_path / "report2.md").read_text()
+
+
+def test_miss_reason_from_the_bound_and_the_noise_free_twin():
+    """A max-error bar below the window-mean Cramer-Rao bound is infeasible; above it, the
+    averaging time the noise needs is dt (per-sample sigma / bar)^2; a % bar is converted
+    with the peak the % came from."""
+    c = {
+        "window_s": [0.0, 10.0],
+        "bound": {
+            "accel_sigma_mps2": 0.05,
+            "mean_wind_std_mps": [0.01, 0.01, 0.01],
+            "per_sample_std_mps": [0.2, 0.2, 0.2],
+            "samples": 1001,
+        },
+        "vt": {"max_abs_err_mps": [0.3, 0.3, 0.3], "max_err_pct_of_peak": [15.0, 15.0, 15.0]},
+    }
+    infeasible = {"name": "x", "bar": 0.005, "estimator": "vt", "metric": "max_abs_err_mps"}
+    assert "below the Cramer-Rao bound" in miss_reason({**infeasible, "component": 1}, c, None)
+    pct = {"name": "y", "bar": 5.0, "estimator": "vt", "metric": "max_err_pct_of_peak"}
+    # peak = 0.3 / 0.15 = 2 m/s, bar = 0.1 m/s, need = 0.01 s * (0.2 / 0.1)^2 = 0.04 s
+    text = miss_reason({**pct, "component": 0}, c, {"y": {"value": 1.0, "pass": True}})
+    assert "(0.1000 m/s)" in text and ">= 0.040 s" in text
+    assert "Without sensor noise: 1.0000, met." in text
+    ekf = {**pct, "estimator": "ekf", "component": 0}  # no accelerometer: no bound sentence
+    assert miss_reason(ekf, c, None) == ""
 
 
 def test_unknown_case_fails_before_running(tmp_path):

@@ -5,8 +5,16 @@ from __future__ import annotations
 COMPONENTS = ("ug", "vg", "wg")
 
 
-def _check(name, value, bar, note=""):
-    return {"name": name, "value": value, "bar": bar, "pass": bool(value <= bar), "note": note}
+def _check(name, value, bar, note="", **where):
+    """One bar; `where` (case, estimator, metric, component) lets the report explain a miss."""
+    return {
+        "name": name,
+        "value": value,
+        "bar": bar,
+        "pass": bool(value <= bar),
+        "note": note,
+        **where,
+    }
 
 
 # (case, metric in results.json, components checked, paper bar key, label, absolute value?)
@@ -50,5 +58,8 @@ def paper_checks(cases: dict, paper: dict) -> list[dict]:
                 value = cases[case][est][metric][i]
                 value = abs(value) if absolute else value
                 name = f"{case} {est} " + label.format(c=COMPONENTS[i])
-                out.append(_check(name, value, paper[pcase][pkey][est]))
+                bar = paper[pcase][pkey][est]
+                out.append(
+                    _check(name, value, bar, case=case, estimator=est, metric=metric, component=i)
+                )
     return out

@@ -72,7 +72,44 @@ def _bound_sentence(c: dict) -> str:
     )
 
 
-def case_paragraph(name: str, c: dict, checks: list[dict]) -> str:
+def _bar_mps(k: dict, c: dict) -> float:
+    """The bar in m/s (a % of peak bar times the component's peak |true value|)."""
+    if k.get("metric") != "max_err_pct_of_peak":
+        return k["bar"]
+    est, i = c[k["estimator"]], k["component"]
+    peak = est["max_abs_err_mps"][i] / (est["max_err_pct_of_peak"][i] / 100.0)
+    return k["bar"] * peak / 100.0
+
+
+def miss_reason(k: dict, c: dict, other: dict | None) -> str:
+    """Why a bar is missed, from this run's numbers: the information bound where the
+    estimator reads the accelerometer (the VT), and the same check without sensor noise."""
+    out = []
+    b = c.get("bound") or {}
+    if "component" in k and k.get("estimator") == "vt" and b.get("accel_sigma_mps2", 0) > 0:
+        i, bar = k["component"], _bar_mps(k, c)
+        mean_b, per = b["mean_wind_std_mps"][i], b["per_sample_std_mps"][i]
+        if bar < mean_b:
+            out.append(
+                f"The bar ({_f(bar)} m/s) is below the Cramer-Rao bound on the window mean "
+                f"({_f(mean_b)} m/s): no unbiased estimator meets it with this noise."
+            )
+        elif k.get("metric") != "mean_err_mps":
+            dt = (c["window_s"][1] - c["window_s"][0]) / max(1, b["samples"] - 1)
+            need = dt * (per / bar) ** 2
+            out.append(
+                f"One sample carries a {_f(per)} m/s (1 sigma) wind uncertainty: an estimate "
+                f"needs >= {_f(need, 3)} s of data (1 sigma, 3-4 sigma for a max over the "
+                f"window) to stay under the bar ({_f(bar)} m/s), against a gust it must follow."
+            )
+    twin = (other or {}).get(k["name"])
+    if twin is not None:
+        verdict = "met" if twin["pass"] else "missed too"
+        out.append(f"Without sensor noise: {_f(twin['value'])}, {verdict}.")
+    return " ".join(out)
+
+
+def case_paragraph(name: str, c: dict, checks: list[dict], other: dict | None = None) -> str:
     mine = [k for k in checks if k["name"].startswith(name + " ")]
     met = [k["name"] for k in mine if k["pass"]]
     missed = [k for k in mine if not k["pass"]]
@@ -96,6 +133,9 @@ def case_paragraph(name: str, c: dict, checks: list[dict]) -> str:
         s.append(f"{len(met)} of {len(mine)} of the paper's bars met.")
     for k in missed:
         s.append(f"Missed: {k['name']} = {_f(k['value'])} against {_f(k['bar'])}.")
+        reason = miss_reason(k, c, other)
+        if reason:
+            s.append(reason)
     return " ".join(s)
 
 
@@ -120,8 +160,14 @@ def write_report(results: dict, paper: dict, path: Path) -> Path:
         lines += [f"### sensors: {variant}", ""] + checks_table(vchecks)
     lines += ["## Timing", ""] + timing_table(cases)
     lines += ["## Case by case", ""]
+    quiet = {  # the noise-free variant's checks, to tell noise from model error in a miss
+        k["name"]: k
+        for v, vchecks in results["checks"].items()
+        if v != primary and not any(results["variants"][v].get("sensors", {}).values())
+        for k in vchecks
+    }
     for name, c in cases.items():
-        lines += [case_paragraph(name, c, checks), ""]
+        lines += [case_paragraph(name, c, checks, quiet), ""]
     for variant, v in results["variants"].items():
         if variant == primary:
             continue
