@@ -11,7 +11,7 @@ from .ekf import EKFConfig, KalmanBucyFilter
 from .nn_model import network_model
 from .vt import VariationalEstimator, VTConfig
 
-ESTIMATORS = ("vt", "ekf")
+ESTIMATORS = ("vt", "ekf", "ekf_scheduled")
 COEFFICIENTS = ("networks", "analytic")
 
 
@@ -36,6 +36,11 @@ def build_estimator(est_cfg, params: VehicleParams, sensors: SensorNoise, coefs)
         return VariationalEstimator(model, VTConfig.from_config(est_cfg))
     if name == "ekf":
         return KalmanBucyFilter(model, EKFConfig.from_config(est_cfg, sensors.state_sigma))
+    if name == "ekf_scheduled":  # K from a table over (airspeed, altitude): ekf_scheduled.py
+        from .ekf_scheduled import ScheduleConfig, ScheduledKalmanFilter
+
+        ekf = EKFConfig.from_config(est_cfg, sensors.state_sigma)
+        return ScheduledKalmanFilter(model, ekf, ScheduleConfig.from_config(est_cfg))
     raise ConfigError("estimator.name", f"unknown estimator {name!r}; one of {ESTIMATORS}")
 
 
