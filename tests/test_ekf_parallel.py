@@ -11,47 +11,26 @@ import copy
 import numpy as np
 import pytest
 import torch
-import yaml
+from flight_fixtures import conf_yaml, short_flight
 
 from rotorwind.errors import ConfigError
 from rotorwind.estimation.base import stack_logs
 from rotorwind.estimation.ekf import EKFConfig, KalmanBucyFilter
 from rotorwind.estimation.nn_model import network_model
-from rotorwind.flight.run import Setup, fly
 from rotorwind.flight.sensors import PAPER_STATE_SIGMA
-from rotorwind.paths import CONF_DIR
 from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
 from rotorwind.vehicle.params import default_vehicle
 
 TOL_MPS = 1e-9
 
 
-def _yaml(rel):
-    return yaml.safe_load((CONF_DIR / rel).read_text())
-
-
 def _flight(duration, seed):
     """A noisy flight in a turbulent 3-D wind (paper sensors)."""
-    case = {
-        "name": "test",
-        "duration_s": duration,
-        "speed_mps": 30.0,
-        "altitude_m": 100.0,
-        "seed": seed,
-        "window_s": [0.0, duration],
-        "wind": {
-            "mean_mps": [1.0, 1.0, -1.0],
-            "turbulence": {"sigma_mps": [0.2, 0.2, 0.2], "scale_m": [100.0, 100.0, 100.0]},
-        },
+    wind = {
+        "mean_mps": [1.0, 1.0, -1.0],
+        "turbulence": {"sigma_mps": [0.2, 0.2, 0.2], "scale_m": [100.0, 100.0, 100.0]},
     }
-    cfg = {
-        "vehicle": _yaml("vehicle/shrouded_fan.yaml"),
-        "controller": _yaml("controller/lqr.yaml"),
-        "sim": _yaml("sim/default.yaml"),
-        "sensors": _yaml("sensors/paper.yaml"),
-        "case": case,
-    }
-    return fly(Setup.from_config(cfg), progress=False).log
+    return short_flight(duration, wind, noise=True, seed=seed)
 
 
 @pytest.fixture(scope="module")
@@ -215,7 +194,7 @@ def test_envelope_counts_match(noisy):
 
 
 def test_solver_config():
-    cfg = _yaml("estimator/ekf.yaml")
+    cfg = conf_yaml("estimator/ekf.yaml")
     parsed = EKFConfig.from_config(cfg, PAPER_STATE_SIGMA)
     assert parsed.solver == "parallel"
     assert parsed.window == cfg["window_samples"] and parsed.tol == cfg["tol"]

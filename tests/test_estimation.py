@@ -11,7 +11,7 @@ import copy
 import numpy as np
 import pytest
 import torch
-import yaml
+from flight_fixtures import conf_yaml, short_flight
 
 from rotorwind.errors import ConfigError, LogFormatError
 from rotorwind.estimation.base import WindEstimate, stack_logs
@@ -19,9 +19,7 @@ from rotorwind.estimation.ekf import EKFConfig, KalmanBucyFilter, kalman_bucy_ga
 from rotorwind.estimation.nn_model import network_model, wind_jacobian
 from rotorwind.estimation.vt import VariationalEstimator, VTConfig
 from rotorwind.flight.log import FlightLog
-from rotorwind.flight.run import Setup, fly
 from rotorwind.flight.sensors import PAPER_STATE_SIGMA
-from rotorwind.paths import CONF_DIR
 from rotorwind.surrogate.coefficient_set import (
     AnalyticCoefficientSet,
     OperatingPoint,
@@ -30,33 +28,6 @@ from rotorwind.surrogate.coefficient_set import (
 from rotorwind.vehicle.params import default_vehicle
 
 WIND = (1.0, 1.0, -1.0)
-
-
-def _yaml(rel):
-    return yaml.safe_load((CONF_DIR / rel).read_text())
-
-
-def _flight(duration, wind_block, noise: bool, seed=0):
-    sensors = _yaml("sensors/paper.yaml")
-    if not noise:
-        sensors = {k: (0.0 if k != "vt_uses_true_state" else v) for k, v in sensors.items()}
-    case = {
-        "name": "test",
-        "duration_s": duration,
-        "speed_mps": 30.0,
-        "altitude_m": 100.0,
-        "seed": seed,
-        "window_s": [0.0, duration],
-        "wind": wind_block,
-    }
-    cfg = {
-        "vehicle": _yaml("vehicle/shrouded_fan.yaml"),
-        "controller": _yaml("controller/lqr.yaml"),
-        "sim": _yaml("sim/default.yaml"),
-        "sensors": sensors,
-        "case": case,
-    }
-    return fly(Setup.from_config(cfg), progress=False).log
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +43,7 @@ def model(params):
 @pytest.fixture(scope="module")
 def steady_log():
     """12 s in a steady 3-D wind (trimmed in it), noise-free sensors."""
-    return _flight(12.0, {"mean_mps": list(WIND)}, noise=False)
+    return short_flight(12.0, {"mean_mps": list(WIND)}, noise=False)
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +58,7 @@ def exact_model(params, steady_log):
 
 @pytest.fixture(scope="module")
 def noisy_short():
-    return _flight(2.0, {"mean_mps": list(WIND)}, noise=True, seed=3)
+    return short_flight(2.0, {"mean_mps": list(WIND)}, noise=True, seed=3)
 
 
 def test_specific_force_gradcheck(model, steady_log):
@@ -235,7 +206,7 @@ def test_estimate_round_trip(tmp_path, model, noisy_short):
 
 
 def test_bad_estimator_config_names_key():
-    cfg = _yaml("estimator/vt.yaml")
+    cfg = conf_yaml("estimator/vt.yaml")
     cfg.update(accel_sigma_mps2=0.05, use_true_state=True, costate="damped")
     with pytest.raises(ConfigError, match="estimator.costate"):
         VTConfig.from_config(cfg)

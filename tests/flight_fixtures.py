@@ -1,0 +1,38 @@
+"""Shared helpers of the estimator tests: short flights through the real configs."""
+
+from __future__ import annotations
+
+import yaml
+
+from rotorwind.flight.run import Setup, fly
+from rotorwind.paths import CONF_DIR
+
+
+def conf_yaml(rel: str) -> dict:
+    """One config file of conf/ as plain data."""
+    return yaml.safe_load((CONF_DIR / rel).read_text())
+
+
+def short_flight(duration: float, wind_block: dict, noise: bool = True, seed: int = 0):
+    """A closed-loop flight at 30 m/s, 100 m in `wind_block` (a case's `wind`), logged with the
+    paper's sensor noise or none."""
+    sensors = conf_yaml("sensors/paper.yaml")
+    if not noise:
+        sensors = {k: (0.0 if k != "vt_uses_true_state" else v) for k, v in sensors.items()}
+    case = {
+        "name": "test",
+        "duration_s": duration,
+        "speed_mps": 30.0,
+        "altitude_m": 100.0,
+        "seed": seed,
+        "window_s": [0.0, duration],
+        "wind": wind_block,
+    }
+    cfg = {
+        "vehicle": conf_yaml("vehicle/shrouded_fan.yaml"),
+        "controller": conf_yaml("controller/lqr.yaml"),
+        "sim": conf_yaml("sim/default.yaml"),
+        "sensors": sensors,
+        "case": case,
+    }
+    return fly(Setup.from_config(cfg), progress=False).log
