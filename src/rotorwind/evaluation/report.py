@@ -151,10 +151,13 @@ def write_report(results: dict, paper: dict, path: Path) -> Path:
         "Every number below is read from results.json of this run.",
         "",
     ]
-    if "case2" in cases:
-        lines += paper_table(cases["case2"], paper["table2"], "Table 2 (case 2)")
-    if "case3" in cases:
-        lines += paper_table(cases["case3"], paper["table3"], "Table 3 (case 3)")
+    for variant, v in results["variants"].items():  # the primary variant first
+        tag = "" if variant == primary else f", {variant} sensors"
+        vcases = v["cases"]
+        if "case2" in vcases:
+            lines += paper_table(vcases["case2"], paper["table2"], f"Table 2 (case 2{tag})")
+        if "case3" in vcases:
+            lines += paper_table(vcases["case3"], paper["table3"], f"Table 3 (case 3{tag})")
     lines += ["## The paper's bars", ""]
     for variant, vchecks in results["checks"].items():
         lines += [f"### sensors: {variant}", ""] + checks_table(vchecks)
