@@ -10,6 +10,10 @@ variants:
     sensors: {}
 
 hydra:
+  callbacks:
+    sweep_summary:          # when the last job ends: figure + JSON + markdown table into <sweep dir>/summary
+      _target_: rotorwind.evaluation.sweep_summary.SweepSummary
+      kind: amax
   sweep:
     dir: multirun/amax/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.override_dirname}

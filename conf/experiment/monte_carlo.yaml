@@ -1,7 +1,7 @@
 # @package _global_
 # Monte Carlo over seeds: python scripts/evaluate.py -m +experiment=monte_carlo
 # (= python scripts/evaluate.py -m seed='range(0,20)' 'cases=[case2,case3,case5]' +experiment=monte_carlo)
-# then: python scripts/aggregate.py sweep_dir=multirun/evaluate/<time>
+# writes <sweep dir>/summary/aggregate.{json,md,png} at the end (scripts/aggregate.py does the same for any sweep dir)
 defaults:
   - override /hydra/launcher: local_joblib
 
@@ -11,6 +11,11 @@ variants:
     sensors: {}
 
 hydra:
+  callbacks:
+    sweep_summary:          # when the last job ends: figure + JSON + markdown table into <sweep dir>/summary
+      _target_: rotorwind.evaluation.sweep_summary.SweepSummary
+      kind: monte_carlo
+      confidence: 0.95      # two-sided interval of the mean over seeds; assumed
   sweeper:
     params:
       seed: range(0,20)

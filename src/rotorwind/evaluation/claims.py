@@ -69,6 +69,49 @@ def refresh_rows(runs) -> list[dict]:
     return rows
 
 
+def _n(v, nd=3):
+    if v is None:
+        return "n/a"
+    return f"{v:.{nd}f}"
+
+
+def _vec(v, nd=3):
+    return "n/a" if v is None else ", ".join(_n(x, nd) for x in v)
+
+
+def amax_table(rows) -> str:
+    lines = [
+        "| a_MAX [m/s^2] | case-1 settling [s] | case-1 overshoot [m/s] | "
+        "case-3 max \\|mean err\\| [m/s] | case-3 sigma est (u, v, w) [m/s] | "
+        "case-3 sigma true [m/s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['a_max_mps2']:g} | {_n(r['case1_settle_s'], 2)} | "
+            f"{_n(r['case1_overshoot_mps'])} | {_n(r['case3_max_abs_mean_err_mps'])} | "
+            f"{_vec(r['case3_std_est_mps'])} | {_vec(r['case3_std_true_mps'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def refresh_table(rows) -> str:
+    cases = [c for c in ("case3", "case4") if rows and c in rows[0]]
+    head = "| threshold [%] |" + "".join(
+        f" {c} refreshes | {c} EKF wall [s] | {c} rmse (u, v, w) [m/s] | {c} converged |"
+        for c in cases
+    )
+    lines = [head, "|---|" + "---|---|---|---|" * len(cases)]
+    for r in rows:
+        cells = "".join(
+            f" {r[c]['refreshes']} | {_n(r[c]['wall_time_s'], 2)} | {_vec(r[c]['rmse_mps'])} | "
+            f"{'yes' if r[c]['converged'] else 'no'} |"
+            for c in cases
+        )
+        lines.append(f"| {100 * r['refresh_threshold']:g} |{cells}")
+    return "\n".join(lines) + "\n"
+
+
 def amax_figure(rows, path):
     a = [r["a_max_mps2"] for r in rows]
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))
@@ -120,5 +163,5 @@ def run(cfg, out_dir: Path) -> list[dict]:
     out_dir = Path(out_dir)
     (amax_figure if claim == "amax" else refresh_figure)(rows, out_dir / f"{claim}.png")
     write_json(out_dir / f"{claim}.json", rows)
-    write_text(out_dir / f"{claim}.md", "\n".join(json.dumps(r) for r in rows) + "\n")
+    write_text(out_dir / f"{claim}.md", (amax_table if claim == "amax" else refresh_table)(rows))
     return rows
