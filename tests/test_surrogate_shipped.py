@@ -62,3 +62,39 @@ def test_shipped_networks_meet_the_target_on_fresh_points(shipped):
 def test_manifest_records_errors_below_target(shipped):
     for name, pct in shipped.max_errors.items():
         assert pct is not None and math.isfinite(pct) and pct < 1.0, name
+
+
+@pytest.mark.parametrize("group, second", [("shroud", "k"), ("rotor", "gamma")])
+def test_skipped_networks_change_nothing(shipped, group, second):
+    """The zero-by-symmetry networks are skipped and `outputs` evaluates a subset: the
+    values and input gradients equal the full stacked evaluation bit for bit."""
+    from rotorwind.surrogate.networks import stacked_forward
+
+    a, b = _box_grid(shipped.box, second, n=41)
+    x = torch.stack((a, b), -1).unsqueeze(0).expand(6, -1, -1)
+    full = stacked_forward(x, *shipped._groups[group]).T
+    fast = getattr(shipped, group)(a, b)
+    assert torch.equal(full, fast)
+    assert len(shipped._live[group]) < 6  # something is skipped
+    forces = getattr(shipped, group)(a, b, (0, 1, 2))
+    assert torch.equal(forces[:, :3], full[:, :3])
+    g_full = torch.autograd.grad(full[:, 2].sum(), (a, b), retain_graph=True)
+    g_fast = torch.autograd.grad(forces[:, 2].sum(), (a, b))
+    assert all(torch.equal(p, q) for p, q in zip(g_full, g_fast, strict=True))
+
+
+def test_force_only_specific_force_equals_the_full_model(shipped):
+    """g_NN from the force networks alone is the accelerometer output of the full model."""
+    from rotorwind.estimation.nn_model import network_model
+
+    model = network_model(default_vehicle(), shipped)
+    gen = torch.Generator().manual_seed(0)
+    x = torch.zeros(50, 12, dtype=torch.float64)
+    x[:, 0] = 30.0
+    x[:, :9] += 0.05 * torch.randn(50, 9, generator=gen, dtype=torch.float64)
+    x[:, 4] -= 0.35  # near the 30 m/s trim pitch
+    u = shipped.controls_ref.expand(50, 4) + 0.01 * torch.randn(
+        50, 4, generator=gen, dtype=torch.float64
+    )
+    w = torch.randn(50, 3, generator=gen, dtype=torch.float64)
+    assert torch.equal(model.specific_force(x, u, w), model.evaluate(x, u, w)[1])

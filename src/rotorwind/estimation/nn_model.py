@@ -50,8 +50,13 @@ class EnvelopeCounter:
             )
 
 
+FORCE_OUTPUTS = (0, 1, 2)  # C_x, C_y, C_z of either group: all the specific force reads
+
+
 class NetworkLoads:
     """Loads from zero-rate network coefficients + constant rotary and control derivatives."""
+
+    force_only = True  # takes moments=False (VehicleModel.specific_force)
 
     def __init__(self, params: VehicleParams, coefs, track_envelope: bool = True):
         self.params, self.coefs = params, coefs
@@ -66,8 +71,11 @@ class NetworkLoads:
         cyclic[:2] = self.u_ref[:2]  # (dA, dB) of the reference controls
         self.cyclic_ref = cyclic @ self.rot_ctrl  # their linearised loads, (6,)
 
-    def __call__(self, ur, vr, wr, p, q, r, dA, dB, dC, dP):
+    def __call__(self, ur, vr, wr, p, q, r, dA, dB, dC, dP, moments: bool = True):
+        """Body loads (X, Y, Z, L, M, N) and aux.  moments=False: only the forces are right
+        (the accelerometer model): the moment networks are not evaluated."""
         P, rp = self.params, self.params.rotor
+        want = None if moments else FORCE_OUTPUTS
         f = flow(ur, vr, wr)
         vt = rp.tip_speed
         gamma = f.V / vt
@@ -76,7 +84,7 @@ class NetworkLoads:
         # The networks' output at the reference controls holds the reference cyclic's loads,
         # which are fixed in body axes (the swash plate does not turn with the sideslip): take
         # them out before rotating by beta_h and put the actual controls' loads back unrotated.
-        flow_part = self.coefs.rotor(f.alpha, gamma) - self.cyclic_ref
+        flow_part = self.coefs.rotor(f.alpha, gamma, want) - self.cyclic_ref
         rot = torch.stack(to_body(*flow_part.unbind(-1), f), -1)
         rot = rot + (rates / rp.omega) @ self.rot_rate + (ctrl - self.u_ref) @ self.rot_ctrl
         rot = rot + self.cyclic_ref
@@ -88,7 +96,7 @@ class NetworkLoads:
         if self.envelope is not None:
             with torch.no_grad():
                 self.envelope.update(f.alpha, k, gamma)
-        shr = torch.stack(to_body(*self.coefs.shroud(f.alpha, k).unbind(-1), f), -1)
+        shr = torch.stack(to_body(*self.coefs.shroud(f.alpha, k, want).unbind(-1), f), -1)
         shr = shr + (rates * (P.diameter / 2 / vf).unsqueeze(-1)) @ self.shr_rate
         qs = 0.5 * P.rho * vf * vf * P.area
         sx, sy, sz, sl, sm, sn = shr.unbind(-1)

@@ -39,9 +39,10 @@ class CoefficientSet(Protocol):
     shroud_rate_derivatives: torch.Tensor  # (6, 3) per (p, q, r) D / (2 V_f)
     box: dict  # name -> (lo, hi)
 
-    def shroud(self, alpha: torch.Tensor, k: torch.Tensor) -> torch.Tensor: ...  # (..., 6)
+    # (..., 6); `outputs`: indices the caller will read (others may come back 0), None = all
+    def shroud(self, alpha: torch.Tensor, k: torch.Tensor, outputs=None) -> torch.Tensor: ...
 
-    def rotor(self, alpha: torch.Tensor, gamma: torch.Tensor) -> torch.Tensor: ...  # (..., 6)
+    def rotor(self, alpha: torch.Tensor, gamma: torch.Tensor, outputs=None) -> torch.Tensor: ...
 
 
 @dataclass(frozen=True)
@@ -77,8 +78,8 @@ class AnalyticCoefficientSet:
         self.rotor_control_derivatives = torch.as_tensor(ctrl)
         self.shroud_rate_derivatives = torch.as_tensor(np.asarray(shroud_rate_derivatives(P)))
 
-    def shroud(self, alpha, k):
+    def shroud(self, alpha, k, outputs=None):  # the analytic model computes all six at once
         return shroud_coefficients(alpha, k, self.params)
 
-    def rotor(self, alpha, gamma):
+    def rotor(self, alpha, gamma, outputs=None):
         return rotor_coefficients(alpha, gamma, list(self.controls_ref.unbind()), self.params)

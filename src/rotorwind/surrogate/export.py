@@ -246,6 +246,17 @@ class NetworkCoefficientSet:
                 tensors[f"{g}.out_mean"],
                 tensors[f"{g}.out_std"],
             )
+        # Networks of a coefficient that is zero by symmetry (out_std = out_mean = 0) return
+        # exactly 0 with a zero gradient: they are skipped, not evaluated (4 of the 12).
+        self._live = {
+            g: [
+                i
+                for i in range(6)
+                if float(self._groups[g][5][i].abs()) > 0 or float(self._groups[g][4][i].abs()) > 0
+            ]
+            for g in GROUPS
+        }
+        self._subsets = {}
         self.names = {g: NAMES[g] for g in GROUPS}
         self.max_errors = {
             c["name"]: c.get("max_err_pct")
@@ -253,21 +264,40 @@ class NetworkCoefficientSet:
             for c in manifest["groups"][g]["coefficients"]
         }
 
-    def _evaluate(self, group, a, b):
+    def _subset(self, group, outputs):
+        """The stacked parameters of the live networks among `outputs` (cached)."""
+        key = (group, outputs)
+        if key not in self._subsets:
+            live = [i for i in self._live[group] if outputs is None or i in outputs]
+            idx = torch.tensor(live, dtype=torch.long)
+            ws, bs, *rest = self._groups[group]
+            params = ([w[idx] for w in ws], [b[idx] for b in bs], *(t[idx] for t in rest))
+            self._subsets[key] = (live, params)
+        return self._subsets[key]
+
+    def _evaluate(self, group, a, b, outputs=None):
         a = torch.as_tensor(a, dtype=torch.float64)
         b = torch.as_tensor(b, dtype=torch.float64)
         a, b = torch.broadcast_tensors(a, b)
         shape = a.shape
-        x = torch.stack((a.reshape(-1), b.reshape(-1)), -1).unsqueeze(0).expand(6, -1, -1)
-        return stacked_forward(x, *self._groups[group]).T.reshape(*shape, 6)
+        live, params = self._subset(group, outputs)
+        x = torch.stack((a.reshape(-1), b.reshape(-1)), -1).unsqueeze(0).expand(len(live), -1, -1)
+        y = stacked_forward(x, *params).reshape(len(live), *shape)
+        zero = torch.zeros(shape, dtype=torch.float64)
+        cols = [zero] * 6
+        for j, i in enumerate(live):
+            cols[i] = y[j]
+        return torch.stack(cols, -1)
 
-    def shroud(self, alpha, k):
-        """(C_x, C_y, C_z, C_l, C_m, C_n) at zero rates, shape (..., 6)."""
-        return self._evaluate("shroud", alpha, k)
+    def shroud(self, alpha, k, outputs=None):
+        """(C_x, C_y, C_z, C_l, C_m, C_n) at zero rates, shape (..., 6).  `outputs`: a tuple
+        of the indices wanted (the others come back 0), None for all."""
+        return self._evaluate("shroud", alpha, k, outputs)
 
-    def rotor(self, alpha, gamma):
-        """(C_xT, C_yT, C_zT, C_lT, C_mT, C_nT) at zero rates and controls_ref, (..., 6)."""
-        return self._evaluate("rotor", alpha, gamma)
+    def rotor(self, alpha, gamma, outputs=None):
+        """(C_xT, C_yT, C_zT, C_lT, C_mT, C_nT) at zero rates and controls_ref, (..., 6);
+        `outputs` as for `shroud`."""
+        return self._evaluate("rotor", alpha, gamma, outputs)
 
     def stacked(self) -> StackedMLP:
         """The twelve networks as one `StackedMLP` (shroud 0-5, rotor 6-11)."""

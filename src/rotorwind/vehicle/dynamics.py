@@ -53,6 +53,9 @@ class LoadModel(Protocol):
 
     def __call__(self, ur, vr, wr, p, q, r, dA, dB, dC, dP) -> tuple[tuple, dict]: ...
 
+    # Optional: a load model with `force_only = True` also takes `moments=False`, and may then
+    # return wrong moments (the accelerometer model reads only X, Y, Z) for less work.
+
 
 class AnalyticLoads:
     """The truth model: blade-element coaxial rotor + shroud stand-in, full rate/control terms."""
@@ -85,17 +88,21 @@ class VehicleModel:
         self.params = params
         self.loads = loads
 
-    def evaluate(self, x, u, w):
-        """(x_dot, specific force (ax, ay, az) [m/s^2], aux) for state, controls, NED wind."""
-        P = self.params
+    def _loads(self, x, u, w, moments: bool = True):
+        """Body loads at the air-relative velocity, and the pieces the 6-DOF equations reuse."""
         uu, vv, ww, phi, th, psi, p, q, r, *_ = unpack(x)
         dA, dB, dC, dP = unpack(u)
         trig = attitude_trig(phi, th, psi)
         R = rotation_body_to_ned(trig)
         wb = wind_in_body(R, *unpack(w))
-        (X, Y, Z, L, M, N), aux = self.loads(
-            uu - wb[0], vv - wb[1], ww - wb[2], p, q, r, dA, dB, dC, dP
-        )
+        kw = {} if moments or not getattr(self.loads, "force_only", False) else {"moments": False}
+        loads, aux = self.loads(uu - wb[0], vv - wb[1], ww - wb[2], p, q, r, dA, dB, dC, dP, **kw)
+        return loads, aux, (uu, vv, ww, p, q, r, trig, R)
+
+    def evaluate(self, x, u, w):
+        """(x_dot, specific force (ax, ay, az) [m/s^2], aux) for state, controls, NED wind."""
+        P = self.params
+        (X, Y, Z, L, M, N), aux, (uu, vv, ww, p, q, r, trig, R) = self._loads(x, u, w)
         m = P.mass
         ax, ay, az = X / m, Y / m, Z / m
         xdot = rigid_body_rhs(uu, vv, ww, p, q, r, trig, R, (ax, ay, az), (L, M, N), P)
@@ -105,7 +112,11 @@ class VehicleModel:
         return self.evaluate(x, u, w)[0]
 
     def specific_force(self, x, u, w):
-        return self.evaluate(x, u, w)[1]
+        """The accelerometer model g alone: the loads without their moments (a network load
+        model then skips its moment networks, the VT's main cost)."""
+        (X, Y, Z, *_), _, _ = self._loads(x, u, w, moments=False)
+        m = self.params.mass
+        return pack((X / m, Y / m, Z / m), x)
 
 
 def rigid_body_rhs(u, v, w, p, q, r, trig, R, accel, moment, P: VehicleParams):
