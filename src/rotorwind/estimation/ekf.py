@@ -39,6 +39,8 @@ Two solvers give the same discrete solution (the RK4 recursion and its refreshes
   stall (deep in a long dropout the prediction can run far from any linearisation) it takes
   sequential steps.  With centred-difference Jacobians the two agree only to ~1e-8: their
   1/h amplifies the solvers' round-off differences in the state.
+  The window machinery (`relaxation.WindowRelaxation`) is shared with the scheduled filter;
+  `_Relaxation` adds the refreshes and their gains.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -56,6 +59,7 @@ from .. import config as C
 from ..errors import ConfigError, RotorwindError
 from ..vehicle.linear import batched_jacobian
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
+from .relaxation import WindowRelaxation, _chain, _scaled, linear_rk4
 
 WIND_MODELS = ("random_walk", "gauss_markov")
 JACOBIANS = ("autograd", "central_difference")
@@ -327,9 +331,6 @@ class KalmanBucyFilter:
 
 
 # -- parallel solver ---------------------------------------------------------------------------
-_RK4_NODES = (0.5, 0.5, 1.0)  # stage k+1 starts at s_n + a_k dt slope_k
-
-
 class _Gain:
     """One linearisation: A, H taken at `state` (15,), the gain K (15, 12) and P (15, 15).
 
@@ -377,51 +378,6 @@ def _newton_kleinman(Aa, Q, P, G):
     return P1, rel, lam.real.max(-1) < 0
 
 
-class _EnvelopeTap:
-    """Stands in for the network model's envelope counter while the relaxation evaluates it.
-
-    The sweeps evaluate every stage point several times; the counter must see each point of
-    the final trajectory once, as in the sequential filter.  The tap keeps the per-point
-    out-of-box masks of the latest call; `add` passes on the part that is kept.
-    """
-
-    NAMES = ("alpha", "k", "gamma")
-
-    def __init__(self, model):
-        self.loads = model.loads
-        self.counter = getattr(model.loads, "envelope", None)
-        self.masks = None
-
-    def update(self, alpha, k, gamma):
-        box = self.counter.box
-        self.masks = np.stack(
-            [
-                ((v < box[n][0]) | (v > box[n][1])).detach().numpy()
-                for n, v in zip(self.NAMES, (alpha, k, gamma), strict=True)
-            ],
-            -1,
-        )
-
-    def call(self, fn, *args):
-        """fn(*args) with the tap in place of the counter; returns (result, masks (..., 3))."""
-        if self.counter is None:
-            return fn(*args), None
-        self.loads.envelope = self
-        try:
-            out = fn(*args)
-        finally:
-            self.loads.envelope = self.counter
-        return out, self.masks
-
-    def add(self, counts, points: int):
-        """Count `points` evaluations with out-of-box counts (3,) on the real counter."""
-        if self.counter is None:
-            return
-        self.counter.total += int(points)
-        for n, c in zip(self.NAMES, counts, strict=True):
-            self.counter.outside[n] += int(c)
-
-
 def _rk4_error_step(d, Mcl, KC, gap, dt, rho=None):
     """One RK4 step of the linear error system e' = (Mcl + gap_k KC) e.
 
@@ -435,17 +391,8 @@ def _rk4_error_step(d, Mcl, KC, gap, dt, rho=None):
         out = Mcl @ v
         return out if gap is None else out + gap[..., k, None, None] * (KC @ v)
 
-    stages, slopes = [d], [slope(0, d)]
-    for k, a in enumerate(_RK4_NODES):
-        v = d + a * dt * slopes[-1]
-        if rho is not None:
-            v = v + rho[..., k, :, None]
-        stages.append(v)
-        slopes.append(slope(k + 1, v))
-    end = d + dt / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3])
-    if rho is not None:
-        end = end + rho[..., 3, :, None]
-    return np.stack(stages, -3), end
+    rows = None if rho is None else [rho[..., k, :, None] for k in range(4)]
+    return linear_rk4(d, slope, rows, dt, -3)
 
 
 def _refresh_nodes(pts, lin, scales, threshold, band: int = 16):
@@ -476,76 +423,43 @@ def _scan(pts, start, lin, scales, threshold, chunk: int = 32):
     return len(pts)
 
 
-def _chain(Phi, c):
-    """d_0 = 0, d_n+1 = Phi_n d_n + c_n for Phi (B, W, 15, 15), c (B, W, 15): (B, W+1, 15).
+class _Plan(NamedTuple):
+    """A sweep's gains: the refreshes it found (window nodes per flight), the gains in force
+    (per flight, segment 0 = the front's), and the error system of each step."""
 
-    The only sequential part of a sweep: W small mat-vecs per flight (a plain loop over
-    rows is faster than any batched scan at this size)."""
-    B, W = c.shape[:2]
-    d = np.zeros((B, W + 1, 15))
-    for i in range(B):
-        x, out = d[i, 0], d[i]
-        for n, (P, cn) in enumerate(zip(Phi[i], c[i], strict=True)):
-            x = P.dot(x) + cn
-            out[n + 1] = x
-    return d
+    events: list
+    gains: list
+    Mcl_all: np.ndarray  # (S, 15, 15) over all flights' segments
+    KC_all: np.ndarray
+    gseg: np.ndarray  # (B, W) each step's segment, into Mcl_all
+    Mcl: np.ndarray  # (B, W, 15, 15) each step's
+    KC: np.ndarray
 
 
-def _scaled(delta, ref):
-    """|delta| / max(1, |ref|): absolute change for small states, relative for positions."""
-    return np.abs(delta) / np.maximum(1.0, np.abs(ref))
-
-
-class _Relaxation:
-    """Newton waveform relaxation of the filter's RK4 recursion on a sliding window.
-
-    Per flight b, the window holds nodes G[b] (W+1, 15) (node 0 = the committed state at sample
-    front[b]) and stage points T[b] (W, 3, 15) (RK4 stages 2-4 of each step) from the previous
-    sweep.  Arrays are (B, W, ...) over flights and window steps; indices into the window are
-    relative to the flight's front.
-    """
+class _Relaxation(WindowRelaxation):
+    """The window relaxation (`relaxation.WindowRelaxation`) with the gains refreshed where the
+    trajectory of the sweep refreshes; their refreshes and gains must agree with the final
+    trajectory's before a sample is committed."""
 
     def __init__(self, flt: KalmanBucyFilter, b: Batch, z, u, scales):
-        self.flt, self.cfg, self.dt, self.t, self.scales = flt, flt.cfg, b.dt, b.t, scales
         B, N = b.valid.shape
-        # The window's arrays are (B, W, 15, 15) a few times over: cap B * W for big batches.
-        W = self.W = max(1, min(self.cfg.window, N - 1, max(16, 8192 // B)))
-        self.B, self.N = B, N
-        # Padded past the end (last sample repeated) so every window gathers W + 1 samples;
-        # steps past N - 1 are integrated but never committed.
-        pad = np.arange(N + W + 1).clip(max=N - 1)
-        self.z = z.numpy()[:, pad]
-        self.u = u.numpy()[:, pad]
-        self.ok = b.valid.numpy()[:, pad].astype(np.float64)
-        self.bi = np.arange(B)[:, None]
-        self.tap = _EnvelopeTap(flt.model)
+        s0 = np.concatenate([_initial_state(b, z).numpy(), np.zeros((B, 3))], 1)
+        super().__init__(flt, b, z, u, s0)
+        self.scales = scales
         self.G_R = flt.C.T @ np.linalg.inv(flt.R) @ flt.C  # C^T R^-1 C of the Riccati equation
-        self.front = np.zeros(B, dtype=int)
-        self.stall = np.zeros(B, dtype=int)  # sweeps since the flight's last commit
-        self.burst = np.ones(B, dtype=int)  # sequential steps the next stall will take
-        self.direct_steps = 0
         self.cache = [{} for _ in range(B)]  # absolute sample -> _Gain of a refresh there
         self.wind = np.zeros((B, N, 3))
         self.pvar = np.zeros((B, N, 3))
         self.innov = np.zeros((B, N))
         self.refreshes = np.zeros(B, dtype=int)
-        self.sweeps = self.newton_steps = self.riccati_solves = 0
-        s0 = np.concatenate([_initial_state(b, z).numpy(), np.zeros((B, 3))], 1)
+        self.newton_steps = self.riccati_solves = 0
         # The initial design (not a refresh)
         self.gain = [self._exact_gain(s, c) for s, c in zip(s0, self.u[:, 0], strict=True)]
         for i, g in enumerate(self.gain):
             self.tap.add(g.counts, g.points)
             self.pvar[i, 0] = g.pww
-        self.G = np.zeros((B, W + 1, 15))
-        self.T = np.zeros((B, W, 3, 15))
-        self.G[:, 0] = s0
-        self.chg = np.full((B, W + 1), np.inf)  # each node's change in the last sweep
-        self.age = np.zeros((B, W + 1), dtype=int)  # sweeps each node has been through
-        self.swept = 0  # sum of the committed nodes' ages
-        for i in range(B):
-            self._guess(i, 0)
 
-    # -- pieces --------------------------------------------------------------------------------
+    # -- gains ---------------------------------------------------------------------------------
     def _gains(self, states, controls, warm=None, exact=False):
         """_Gain at E points (states (E, 15), controls (E, 4)), None where there is none.
 
@@ -608,19 +522,6 @@ class _Relaxation:
             )
         return g
 
-    def _guess(self, i, k):
-        """Fresh guesses for flight i's window nodes past k (and the steps into them): the
-        measurement for x (the filter tracks it to within the noise), the last wind for w."""
-        zn = self.z[i, self.front[i] + k + 1 : self.front[i] + self.W + 1]
-        self.chg[i, k + 1 :] = np.inf
-        self.age[i, k + 1 :] = 0
-        self.G[i, k + 1 :, :12] = zn
-        self.G[i, k + 1 :, 12:] = self.G[i, k, 12:]
-        mid = (self.G[i, k:-1] + self.G[i, k + 1 :]) / 2
-        self.T[i, k:, 0] = mid
-        self.T[i, k:, 1] = mid
-        self.T[i, k:, 2] = self.G[i, k + 1 :]
-
     def _events(self, i, G, last=None):
         """Window nodes 1 .. last (default: the flight's remaining ones) that refresh."""
         n_eff = min(self.W, self.N - 1 - self.front[i]) if last is None else last
@@ -671,41 +572,17 @@ class _Relaxation:
             seg[i] = np.searchsorted(np.asarray(ev, dtype=int), np.arange(self.W), side="right")
         return events, gains, seg
 
-    def _inputs(self):
-        """Measurements zs (B, W, 4, 12), innovation masks oks (B, W, 4) and controls
-        us (B, W, 4, 4) at the RK4 stages of every window step, as the sequential filter
-        takes them: z and validity at the ends, their mean and product at the midpoint."""
-        idx = self.front[:, None] + np.arange(self.W + 1)
-        zn, okn = self.z[self.bi, idx], self.ok[self.bi, idx]
-        z0, z1, ok0, ok1 = zn[:, :-1], zn[:, 1:], okn[:, :-1], okn[:, 1:]
-        zm, okm = (z0 + z1) / 2, ok0 * ok1
-        zs = np.stack([z0, zm, zm, z1], 2)
-        oks = np.stack([ok0, okm, okm, ok1], 2)
-        us = np.repeat(self.u[self.bi, idx[:, :-1]][:, :, None], 4, 2)
-        return zs, oks, us
-
-    def _deriv(self, S, K, zs, us, oks):
-        """Eq. (35) at stage points S (B, W, 4, 15): f_NN (one model call) plus K (z - x)."""
-        St = torch.from_numpy(S)
-        f, masks = self.tap.call(
-            self.flt.model.rhs, St[..., :12], torch.from_numpy(us), St[..., 12:]
-        )
-        D = np.einsum("bnij,bnsj->bnsi", K, (zs - S[..., :12]) * oks[..., None])
-        D[..., :12] += f.numpy()
-        D[..., 12:] -= self.flt.wind_decay * S[..., 12:]
-        return D, masks
-
-    def _residuals(self, D):
-        """rho (B, W, 4, 15): how far the stored points are from RK4 with the slopes D at
-        them: stage k+1 should be s_n + a_k dt D_k, the next node s_n + dt/6 (D1 + 2 D2 +
-        2 D3 + D4).  Zero at convergence."""
-        G, T, dt = self.G, self.T, self.dt
-        rho = np.empty((self.B, self.W, 4, 15))
-        for k, a in enumerate(_RK4_NODES):
-            rho[:, :, k] = G[:, :-1] + a * dt * D[:, :, k] - T[:, :, k]
-        incr = D[:, :, 0] + 2 * D[:, :, 1] + 2 * D[:, :, 2] + D[:, :, 3]
-        rho[:, :, 3] = G[:, :-1] + dt / 6 * incr - G[:, 1:]
-        return rho
+    # -- the sweep's linearisation -------------------------------------------------------------
+    def _linearise(self):
+        """The gain of each step from the refreshes of the current trajectory (the settled
+        ones, or a Newton step on the way there), and each step's error system."""
+        events, gains, seg = self._segment_gains()
+        flat = [g for row in gains for g in row]
+        gseg = seg + np.cumsum([0] + [len(r) for r in gains[:-1]])[:, None]  # into flat
+        Mcl_all = np.stack([g.Mcl for g in flat])
+        KC_all = np.stack([g.KC for g in flat])
+        Mcl, KC = Mcl_all[gseg], KC_all[gseg]
+        return KC[..., :12], _Plan(events, gains, Mcl_all, KC_all, gseg, Mcl, KC)
 
     def _transition(self, Mcl_all, KC_all, gseg, oks):
         """Phi (B, W, 15, 15) of each step, computed once per (segment, dropout pattern)."""
@@ -719,82 +596,28 @@ class _Relaxation:
         _, Phi = _rk4_error_step(eye, Mcl_all[s], KC_all[s], gap, self.dt)
         return Phi[inv.reshape(code.shape)]
 
-    # -- one sweep -----------------------------------------------------------------------------
-    def sweep(self):
-        """One Newton sweep over every flight's window, then commit what converged."""
+    def _solve(self, plan, oks, rho):
+        """The linearised recursion's deviations from the stored points: d_n+1 = Phi_n d_n +
+        c_n from d_0 = 0 (the committed state), c_n the step from d_n = 0."""
         B, W, dt = self.B, self.W, self.dt
-        zs, oks, us = self._inputs()
-        events, gains, seg = self._segment_gains()
-        flat = [g for row in gains for g in row]
-        gseg = seg + np.cumsum([0] + [len(r) for r in gains[:-1]])[:, None]  # into flat
-        Mcl_all = np.stack([g.Mcl for g in flat])
-        KC_all = np.stack([g.KC for g in flat])
-        Mcl, KC = Mcl_all[gseg], KC_all[gseg]
-
-        S = np.concatenate([self.G[:, :-1, None], self.T], 2)  # (B, W, 4, 15) stage points
-        D, masks = self._deriv(S, KC[..., :12], zs, us, oks)
-        rho = self._residuals(D)
-
-        # The linearised recursion's deviations from the stored points: d_n+1 = Phi_n d_n +
-        # c_n from d_0 = 0 (the committed state), c_n the step from d_n = 0.
         gap = None if oks.all() else 1.0 - oks
-        Phi = self._transition(Mcl_all, KC_all, gseg, oks)
-        _, c = _rk4_error_step(np.zeros((B, W, 15, 1)), Mcl, KC, gap, dt, rho)
+        Phi = self._transition(plan.Mcl_all, plan.KC_all, plan.gseg, oks)
+        _, c = _rk4_error_step(np.zeros((B, W, 15, 1)), plan.Mcl, plan.KC, gap, dt, rho)
         d = _chain(Phi, c[..., 0])
-        dst, _ = _rk4_error_step(d[:, :-1, :, None], Mcl, KC, gap, dt, rho)
-        dst = dst[..., 0]  # (B, W, 4, 15)
-
-        self.G[:, 1:] += d[:, 1:]
-        self.T += dst[:, :, 1:]
-        change = np.maximum(
-            _scaled(d[:, 1:], self.G[:, 1:]).max(-1),
-            _scaled(dst[:, :, 1:], self.T).max((-1, -2)),
-        )  # (B, W): each step's largest (scaled) change of its stage points and end node
-        self.chg[:, 1:] = np.where(np.isfinite(change), change, np.inf)
-        self.age += 1
-        self.sweeps += 1
-        self._restart_non_finite()
-        self._commit(change, events, gains, masks)
-
-    def _restart_non_finite(self):
-        """A sweep that overshot to inf/nan would stay there: guess those nodes afresh."""
-        finite = np.isfinite(self.G[:, 1:]).all(-1) & np.isfinite(self.T).all((-1, -2))
-        for i in np.flatnonzero(~finite.all(1)):
-            self._guess(i, int(np.argmin(finite[i])))
+        dst, _ = _rk4_error_step(d[:, :-1, :, None], plan.Mcl, plan.KC, gap, dt, rho)
+        return d, dst[..., 0]  # (B, W + 1, 15), (B, W, 4, 15)
 
     # -- commit --------------------------------------------------------------------------------
-    def _commit(self, change, events, gains, masks):
-        """Fix each flight's leading converged samples and slide its window past them."""
-        for i in range(self.B):
-            n_eff = min(self.W, self.N - 1 - self.front[i])
-            if n_eff == 0:
-                continue
-            bad = ~(change[i, :n_eff] < self.cfg.tol)
-            c = int(np.argmax(bad)) if bad.any() else n_eff
-            c, chosen = self._settled_prefix(i, c, events[i], gains[i])
-            if c > 0:
-                self._record(i, c, chosen, masks)
-                self._slide(i, c)
-            # Where the linearisation does not carry (a long dropout that lets the prediction
-            # run away, say) sweeps commit next to nothing: step on sequentially then, in
-            # bursts that grow while that lasts.
-            if c >= max(1, self.W // 64):
-                self.stall[i], self.burst[i] = 0, 1
-                continue
-            self.stall[i] += 1
-            if self.stall[i] >= self.cfg.max_sweeps:
-                self._slide(i, self._direct(i, self.burst[i]))
-                self.stall[i], self.burst[i] = 0, min(2 * self.burst[i], 64)
-
-    def _settled_prefix(self, i, c, used, gains):
+    def _settle(self, i, c, plan):
         """Shorten a converged prefix of c steps to what the sweep's refreshes support.
 
-        The refreshes of the updated trajectory must be those the sweep used (used, gains:
-        its window nodes and gains, gains[0] the front's), each with a settled gain taken at
+        The refreshes of the updated trajectory must be those the sweep used (plan: its
+        window nodes and gains, gains[0] the front's), each with a settled gain taken at
         its refresh point.  At the first one that differs the prefix stops (the steps before
         it do not depend on it); a refresh there gets its gain when committed.  Returns
         (c, [(window node, gain or None to take)] of the refreshes in the prefix)."""
-        old = [e for e in used if e <= c]
+        gains = plan.gains[i]
+        old = [e for e in plan.events[i] if e <= c]
         new = self._events(i, self.G[i], last=c)
         chosen = []
         for j in range(max(len(old), len(new))):
@@ -816,17 +639,14 @@ class _Relaxation:
             chosen.append((e_new, g))
         return c, chosen
 
-    def _record(self, i, c, refreshes, masks):
+    def _record(self, i, c, refreshes):
         """Outputs of samples front+1 .. front+c; refreshes [(window node, gain or None)]."""
         f0 = self.front[i]
         G = self.G[i, 1 : c + 1]
-        self.swept += int(self.age[i, 1 : c + 1].sum())
         rows = slice(f0 + 1, f0 + c + 1)
         self.wind[i, rows] = G[:, 12:]
         e = (self.z[i, rows] - G[:, :12]) * self.ok[i, rows, None]
         self.innov[i, rows] = np.sqrt((e * e).sum(-1))
-        if masks is not None:
-            self.tap.add(masks[i, :c].sum((0, 1)), 4 * c)
         # pvar of sample n comes from the gain in force before n's own refresh (step n - 1).
         gain, lo = self.gain[i], 0
         for e, g in refreshes:
@@ -840,24 +660,18 @@ class _Relaxation:
         self.pvar[i, f0 + lo + 1 : f0 + c + 1] = gain.pww
         self.refreshes[i] += len(refreshes)
         self.gain[i] = gain
-        self.front[i] = f0 + c
-        self.cache[i] = {a: g for a, g in self.cache[i].items() if a > self.front[i]}
+        self.cache[i] = {a: g for a, g in self.cache[i].items() if a > f0 + c}
 
-    def _direct(self, i, m):
+    def _steps(self, i, m, rhs):
         """m steps of flight i by the sequential recursion itself (RK4 from the front, one
-        model call per stage, the refresh test at every node); returns the steps taken."""
+        model call per stage, the refresh test at every node); returns their refreshes."""
         flt, dt, f0 = self.flt, self.dt, self.front[i]
-        m = min(m, self.N - 1 - f0)
-        s, gain, refreshes, counts = self.G[i, 0].copy(), self.gain[i], [], np.zeros(3)
+        s, gain, refreshes = self.G[i, 0].copy(), self.gain[i], []
 
         def slope(v, a, z, ok):
             """Eq. (35) at v (15,) with controls u_a, measurement z and its weight ok."""
             vt = torch.from_numpy(v)
-            f, masks = self.tap.call(
-                flt.model.rhs, vt[:12], torch.from_numpy(self.u[i, a]), vt[12:]
-            )
-            if masks is not None:
-                counts[:] += masks
+            f = rhs(vt[:12], torch.from_numpy(self.u[i, a]), vt[12:])
             out = gain.K @ ((z - v[:12]) * ok)
             out[:12] += f.numpy()
             out[12:] -= flt.wind_decay * v[12:]
@@ -879,32 +693,10 @@ class _Relaxation:
             if np.max(np.abs(lin - gain.lin) / self.scales) > self.cfg.refresh_threshold:
                 gain = self._exact_gain(s, self.u[i, a + 1], gain.P)
                 refreshes.append((n + 1, gain))
-        self.tap.add(counts, 4 * m)
-        self.direct_steps += m
-        self._record(i, m, refreshes, None)
-        return m
-
-    def _slide(self, i, c):
-        """Shift flight i's window by its c committed samples; guess the new tail."""
-        W = self.W
-        self.chg[i, : W + 1 - c] = self.chg[i, c:].copy()
-        self.age[i, : W + 1 - c] = self.age[i, c:].copy()
-        self.G[i, : W + 1 - c] = self.G[i, c:].copy()
-        self.T[i, : W - c] = self.T[i, c:].copy()
-        self._guess(i, W - c)
+        return refreshes
 
     def run(self):
-        # A far-off guess can overflow in a sweep; that is handled (_restart_non_finite).
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            while (self.front < self.N - 1).any():
-                self.sweep()
-        info = {
-            "solver": "parallel",
-            "window": self.W,
-            "sweeps": self.sweeps,
-            "sweeps_per_sample": self.swept / max(1, self.B * (self.N - 1)),
-            "gain_newton_steps": self.newton_steps,
-            "riccati_solves": self.riccati_solves,
-            "direct_steps": int(self.direct_steps),
-        }
+        """(wind, pvar, innov, refreshes, info), as `KalmanBucyFilter._sequential`."""
+        super().run()
+        info = self.info(gain_newton_steps=self.newton_steps, riccati_solves=self.riccati_solves)
         return self.wind, self.pvar, self.innov, self.refreshes, info

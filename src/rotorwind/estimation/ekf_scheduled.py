@@ -55,7 +55,8 @@ from .. import config as C
 from ..errors import ConfigError, RotorwindError, TrimError
 from ..vehicle.trim import trim_level
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
-from .ekf import EKFConfig, KalmanBucyFilter, _chain, _EnvelopeTap, _initial_state, _scaled
+from .ekf import EKFConfig, KalmanBucyFilter, _initial_state
+from .relaxation import WindowRelaxation, _chain, linear_rk4
 
 OUT_OF_TABLE = ("clamp", "error")
 SCHEDULE_KEYS = ("airspeed", "altitude")
@@ -362,17 +363,8 @@ def _affine_rk4(d, M, KC, gap, dt, rho=None):
         out = v @ Mt
         return out if gap is None else out + gap[:, k, None] * (v @ KCt)
 
-    stages, slopes = [d], [slope(0, d)]
-    for k, a in enumerate((0.5, 0.5, 1.0)):
-        v = d + a * dt * slopes[-1]
-        if rho is not None:
-            v = v + rho[:, k]
-        stages.append(v)
-        slopes.append(slope(k + 1, v))
-    end = d + dt / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3])
-    if rho is not None:
-        end = end + rho[:, 3]
-    return np.stack(stages, 1), end
+    rows = None if rho is None else [rho[:, k] for k in range(4)]
+    return linear_rk4(d, slope, rows, dt, 1)
 
 
 def _transitions(M, KC, oks, dt):
@@ -483,84 +475,34 @@ class _ScheduledSequential(_Run):
         return {"solver": "sequential"}
 
 
-class _ScheduledRelaxation(_Run):
+class _ScheduledRelaxation(_Run, WindowRelaxation):
     """Newton waveform relaxation of the scheduled filter's RK4 recursion (sliding window).
 
-    Per flight: nodes G (W+1, 15) (node 0 = the committed state at sample front), stage points
-    T (W, 3, 15) (RK4 stages 2-4) from the previous sweep, as in `ekf._Relaxation`."""
+    The window machinery is `relaxation.WindowRelaxation`'s; the gains are the table's at each
+    step's start, and the iteration matrix one per flight and sweep (see `_linearise`)."""
 
     def __init__(self, flt, table, b, z, u):
-        super().__init__(flt, table, b, z, u)
-        B, N = self.B, self.N
-        W = self.W = max(1, min(self.cfg.window, N - 1, max(16, 8192 // B)))
-        pad = np.arange(N + W + 1).clip(max=N - 1)  # past the end: integrated, never committed
-        self.z = z.numpy()[:, pad]
-        self.u = u.numpy()[:, pad]
-        self.ok = b.valid.numpy()[:, pad].astype(np.float64)
-        self.bi = np.arange(B)[:, None]
-        self.tap = _EnvelopeTap(flt.model)
-        self.front = np.zeros(B, dtype=int)
-        self.stall = np.zeros(B, dtype=int)
-        self.burst = np.ones(B, dtype=int)
-        self.sweeps = self.swept = self.direct_steps = 0
-        self.G = np.zeros((B, W + 1, 15))
-        self.T = np.zeros((B, W, 3, 15))
-        self.G[:, 0] = self.s0
-        self.chg = np.full((B, W + 1), np.inf)
-        self.age = np.zeros((B, W + 1), dtype=int)
-        for i in range(B):
+        _Run.__init__(self, flt, table, b, z, u)
+        WindowRelaxation.__init__(self, flt, b, z, u, self.s0)
+        for i in range(self.B):
             self.record(i, [0], self.s0[i : i + 1], self.z[i, :1], self.ok[i, :1])
-            self._guess(i, 0)
 
-    def _guess(self, i, k):
-        """Fresh guesses past window node k: the measurement for x, the last wind for w."""
-        zn = self.z[i, self.front[i] + k + 1 : self.front[i] + self.W + 1]
-        self.chg[i, k + 1 :] = np.inf
-        self.age[i, k + 1 :] = 0
-        self.G[i, k + 1 :, :12] = zn
-        self.G[i, k + 1 :, 12:] = self.G[i, k, 12:]
-        mid = (self.G[i, k:-1] + self.G[i, k + 1 :]) / 2
-        self.T[i, k:, 0] = mid
-        self.T[i, k:, 1] = mid
-        self.T[i, k:, 2] = self.G[i, k + 1 :]
-
-    def _inputs(self):
-        """z, innovation masks and controls (B, W, 4, ...) at the RK4 stages of each step."""
-        idx = self.front[:, None] + np.arange(self.W + 1)
-        zn, okn = self.z[self.bi, idx], self.ok[self.bi, idx]
-        z0, z1, ok0, ok1 = zn[:, :-1], zn[:, 1:], okn[:, :-1], okn[:, 1:]
-        zm, okm = (z0 + z1) / 2, ok0 * ok1
-        zs = np.stack([z0, zm, zm, z1], 2)
-        oks = np.stack([ok0, okm, okm, ok1], 2)
-        us = np.repeat(self.u[self.bi, idx[:, :-1]][:, :, None], 4, 2)
-        return zs, oks, us
-
-    def sweep(self):
-        B, W, dt = self.B, self.W, self.dt
-        zs, oks, us = self._inputs()
+    def _linearise(self):
+        """K of each step (the table's at its start node), and the plan (M, KC) (B, 15, 15):
+        the recursion linearised about the stored points, with one iteration matrix per
+        flight and sweep: A_a and K of the table at the window's front (the table's A
+        instead of the Jacobian at the estimate, and K's slow variation, only cost sweeps)."""
         K, _, _ = self.lookup(self.G[:, :-1])  # (B, W, 15, 12): the gain of each step
-        S = np.concatenate([self.G[:, :-1, None], self.T], 2)  # (B, W, 4, 15) stage points
-        St = torch.from_numpy(S)
-        f, masks = self.tap.call(
-            self.flt.model.rhs, St[..., :12], torch.from_numpy(us), St[..., 12:]
-        )
-        D = np.einsum("bnij,bnsj->bnsi", K, (zs - S[..., :12]) * oks[..., None])
-        D[..., :12] += f.numpy()
-        D[..., 12:] -= self.flt.wind_decay * S[..., 12:]
-
-        rho = np.empty((B, W, 4, 15))  # distance of the stored points from RK4 with slopes D
-        for k, a in enumerate((0.5, 0.5, 1.0)):
-            rho[:, :, k] = self.G[:, :-1] + a * dt * D[:, :, k] - self.T[:, :, k]
-        incr = D[:, :, 0] + 2 * D[:, :, 1] + 2 * D[:, :, 2] + D[:, :, 3]
-        rho[:, :, 3] = self.G[:, :-1] + dt / 6 * incr - self.G[:, 1:]
-
-        # The recursion linearised about the stored points, with one iteration matrix per
-        # flight and sweep: A_a and K of the table at the window's front (the table's A
-        # instead of the Jacobian at the estimate, and K's slow variation, only cost sweeps).
         Kf, cells, _ = self.lookup(self.G[:, 0])
-        KC = np.zeros((B, 15, 15))
+        KC = np.zeros((self.B, 15, 15))
         KC[..., :12] = Kf
         M = self.table.interpolate("Aa", cells) - KC
+        return K, (M, KC)
+
+    def _solve(self, plan, oks, rho):
+        """The affine chain per flight, each with its one iteration matrix."""
+        B, W, dt = self.B, self.W, self.dt
+        M, KC = plan
         d = np.zeros((B, W + 1, 15))
         dst = np.zeros((B, W, 4, 15))
         for i in range(B):
@@ -569,67 +511,18 @@ class _ScheduledRelaxation(_Run):
             Phi = _transitions(M[i], KC[i], oks[i], dt)
             d[i] = _chain(Phi[None], c[None])[0]
             dst[i], _ = _affine_rk4(d[i, :-1], M[i], KC[i], gap, dt, rho[i])
+        return d, dst
 
-        self.G[:, 1:] += d[:, 1:]
-        self.T += dst[:, :, 1:]
-        change = np.maximum(
-            _scaled(d[:, 1:], self.G[:, 1:]).max(-1),
-            _scaled(dst[:, :, 1:], self.T).max((-1, -2)),
-        )
-        self.chg[:, 1:] = np.where(np.isfinite(change), change, np.inf)
-        self.age += 1
-        self.sweeps += 1
-        finite = np.isfinite(self.G[:, 1:]).all(-1) & np.isfinite(self.T).all((-1, -2))
-        for i in np.flatnonzero(~finite.all(1)):  # an overshoot to inf/nan: guess afresh
-            self._guess(i, int(np.argmin(finite[i])))
-        self._commit(change, masks)
-
-    def _commit(self, change, masks):
-        for i in range(self.B):
-            n_eff = min(self.W, self.N - 1 - self.front[i])
-            if n_eff == 0:
-                continue
-            bad = ~(change[i, :n_eff] < self.cfg.tol)
-            c = int(np.argmax(bad)) if bad.any() else n_eff
-            if c > 0:
-                if masks is not None:
-                    self.tap.add(masks[i, :c].sum((0, 1)), 4 * c)
-                self._take(i, c)
-            if c >= max(1, self.W // 64):
-                self.stall[i], self.burst[i] = 0, 1
-                continue
-            self.stall[i] += 1
-            if self.stall[i] >= self.cfg.max_sweeps:
-                self._direct(i, self.burst[i])
-                self.stall[i], self.burst[i] = 0, min(2 * self.burst[i], 64)
-
-    def _take(self, i, c):
-        """Commit window nodes 1..c of flight i and slide its window past them."""
+    def _record(self, i, c, refreshes):
+        """Outputs of window nodes 1..c of flight i (lookups counted, out-of-table policy)."""
         f0 = self.front[i]
         rows = np.arange(f0 + 1, f0 + c + 1)
-        self.swept += int(self.age[i, 1 : c + 1].sum())
         self.record(i, rows, self.G[i, 1 : c + 1], self.z[i, rows], self.ok[i, rows])
-        self.front[i] = f0 + c
-        W = self.W
-        self.chg[i, : W + 1 - c] = self.chg[i, c:].copy()
-        self.age[i, : W + 1 - c] = self.age[i, c:].copy()
-        self.G[i, : W + 1 - c] = self.G[i, c:].copy()
-        self.T[i, : W - c] = self.T[i, c:].copy()
-        self._guess(i, W - c)
 
-    def _direct(self, i, m):
+    def _steps(self, i, m, rhs):
         """m sequential RK4 steps of flight i from its front (where the sweeps stall)."""
         f0 = self.front[i]
-        m = min(m, self.N - 1 - f0, self.W)
         s = torch.from_numpy(self.G[i, :1].copy())
-        counts = np.zeros(3)
-
-        def call(*args):
-            out, mk = self.tap.call(self.flt.model.rhs, *args)
-            if mk is not None:
-                counts[:] += mk.reshape(-1, 3).sum(0)
-            return out
-
         for n in range(m):
             a = f0 + n
             K, _, _ = self.lookup(s.numpy())
@@ -640,25 +533,9 @@ class _ScheduledRelaxation(_Run):
             ok0 = torch.from_numpy(self.ok[i, a : a + 1])
             ok1 = torch.from_numpy(self.ok[i, a + 1 : a + 2])
             un = torch.from_numpy(self.u[i, a : a + 1])
-            s = self.rk4(s, torch.from_numpy(K), un, z0, z1, ok0, ok1, call)
+            s = self.rk4(s, torch.from_numpy(K), un, z0, z1, ok0, ok1, rhs)
             if not bool(torch.isfinite(s).all()):
                 raise RotorwindError(f"scheduled EKF diverged at t = {self.t[a]:.2f} s")
             self.G[i, n + 1] = s[0].numpy()
-        self.tap.add(counts, 4 * m)
-        self.direct_steps += m
+        # Unlike the refreshed filter's, these nodes count as never swept in sweeps_per_sample.
         self.age[i, 1 : m + 1] = 0
-        self._take(i, m)
-
-    def run(self):
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            while (self.front < self.N - 1).any():
-                self.sweep()
-
-    def info(self):
-        return {
-            "solver": "parallel",
-            "window": self.W,
-            "sweeps": self.sweeps,
-            "sweeps_per_sample": self.swept / max(1, self.B * (self.N - 1)),
-            "direct_steps": int(self.direct_steps),
-        }
