@@ -198,9 +198,10 @@ class VariationalEstimator:
 
         gradient:     F = G = J^T R^-1 r (one VJP), dF/dw ~ M = -J^T R^-1 J;
         gauss_newton: F = kappa K0^-1 G, kappa times the wind error that explains the
-                      residual, dF/dw ~ -kappa I (returned as the scalar -kappa).  Every direction of the wind then converges at
-                      one rate; the gradient form moves each direction at a speed proportional
-                      to its information, which drags u_g along in a w_g step.
+                      residual, dF/dw ~ -kappa I (returned as the scalar -kappa).  Every
+                      direction of the wind then converges at one rate; the gradient form
+                      moves each direction at a speed proportional to its information, which
+                      drags u_g along in a w_g step.
         """
         G, M, r = self._gradient(x, u, z, w, need_jacobian and P is None)
         if P is None:
