@@ -114,11 +114,7 @@ def _recursion_one(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
     """`VariationalEstimator._recursion` for a single flight on Python floats: the same
     arithmetic without numpy's ~1 us per call on 3-vectors (the batched-vs-single test checks
     the two paths against each other)."""
-    G, wb, ok = G.tolist(), w_bar.tolist(), ok.tolist()
-    # A scalar M (the Gauss-Newton metric's -kappa I) skips the 9-term products and the
-    # (W, 3, 3) tolist, a third of this function's time.
-    scalar = np.ndim(M) == 0
-    M = float(M) if scalar else M.tolist()
+    G, M, wb, ok = G.tolist(), M.tolist(), w_bar.tolist(), ok.tolist()
     l0, l1, l2 = (float(v) for v in lam)
     w0, w1, w2 = (float(v) for v in w)
     traj = []
@@ -127,16 +123,10 @@ def _recursion_one(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
         if not ok[n]:
             continue
         d0, d1, d2 = w0 - wb[n][0], w1 - wb[n][1], w2 - wb[n][2]
-        g = G[n]
-        if scalar:
-            l0 = rho * l0 + beta * (g[0] + M * d0)
-            l1 = rho * l1 + beta * (g[1] + M * d1)
-            l2 = rho * l2 + beta * (g[2] + M * d2)
-        else:
-            m = M[n]
-            l0 = rho * l0 + beta * (g[0] + m[0][0] * d0 + m[0][1] * d1 + m[0][2] * d2)
-            l1 = rho * l1 + beta * (g[1] + m[1][0] * d0 + m[1][1] * d1 + m[1][2] * d2)
-            l2 = rho * l2 + beta * (g[2] + m[2][0] * d0 + m[2][1] * d1 + m[2][2] * d2)
+        m, g = M[n], G[n]
+        l0 = rho * l0 + beta * (g[0] + m[0][0] * d0 + m[0][1] * d1 + m[0][2] * d2)
+        l1 = rho * l1 + beta * (g[1] + m[1][0] * d0 + m[1][1] * d1 + m[1][2] * d2)
+        l2 = rho * l2 + beta * (g[2] + m[2][0] * d0 + m[2][1] * d1 + m[2][2] * d2)
         norm = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
         if norm > 0:
             k = dt * a_max * math.tanh(norm) / norm
@@ -198,16 +188,19 @@ class VariationalEstimator:
 
         gradient:     F = G = J^T R^-1 r (one VJP), dF/dw ~ M = -J^T R^-1 J;
         gauss_newton: F = kappa K0^-1 G, kappa times the wind error that explains the
-                      residual, dF/dw ~ -kappa I (returned as the scalar -kappa).  Every
+                      residual, dF/dw ~ kappa K0^-1 M (= -kappa I where J = J0).  Every
                       direction of the wind then converges at one rate; the gradient form
                       moves each direction at a speed proportional to its information, which
                       drags u_g along in a w_g step.
+        The linearisation only sets how fast the parallel solver's sweeps converge: with J at
+        the first sweep's trajectory instead of J0 they take ~35 % fewer (measured on case 3),
+        which pays for the three extra reverse passes once per window.
         """
-        G, M, r = self._gradient(x, u, z, w, need_jacobian and P is None)
+        G, M, r = self._gradient(x, u, z, w, need_jacobian)
         if P is None:
             return G.numpy(), None if M is None else M.numpy(), r
         F = self.cfg.gauss_newton_gain * (P @ G.unsqueeze(-1)).squeeze(-1)
-        dF = -self.cfg.gauss_newton_gain if need_jacobian else None  # a scalar times I
+        dF = None if M is None else (self.cfg.gauss_newton_gain * (P @ M)).numpy()
         return F.numpy(), dF, r
 
     # -- solvers -------------------------------------------------------------------------------
@@ -273,22 +266,12 @@ class VariationalEstimator:
         """The 3-D recursion over one window with G linearised about w_bar; (B, W, 3) arrays."""
         if w_bar.shape[0] == 1:
             return _recursion_one(
-                G[0],
-                M if np.ndim(M) == 0 else M[0],
-                w_bar[0],
-                ok[0, :, 0],
-                lam[0],
-                w[0],
-                rho,
-                beta,
-                dt,
-                a_max,
+                G[0], M[0], w_bar[0], ok[0, :, 0], lam[0], w[0], rho, beta, dt, a_max
             )
         traj = np.empty_like(w_bar)
         for n in range(w_bar.shape[1]):
             traj[:, n] = w
-            d = w - w_bar[:, n]
-            g = G[:, n] + (M * d if np.ndim(M) == 0 else np.einsum("bij,bj->bi", M[:, n], d))
+            g = G[:, n] + np.einsum("bij,bj->bi", M[:, n], w - w_bar[:, n])
             lam_new = rho * lam + beta * g
             lam = np.where(ok[:, n], lam_new, lam)
             w = np.where(ok[:, n], w + dt * _accel_dir(lam, a_max), w)
