@@ -8,9 +8,8 @@ leak_time_s: 0.2          # s, leak time constant of the leaky co-state; assumed
 algebraic_gain: 0.01      # lam = gain * G for the algebraic form; assumed
 solver: auto              # auto (parallel below auto_batch flights, else sequential) | parallel (Newton waveform relaxation, same result) | sequential
 auto_batch: 8             # flights from which "auto" runs the sequential solver; measured (B=10: parallel 5.9 s, see README)
-window_samples: 800       # samples per parallel-solver window; assumed (speed only, case 3 with noise: 100 / 400 / 800 / 1600 -> 1.41 / 0.50 / 0.38 / 0.65 s)
+window_samples: 800       # samples in the parallel solver's sliding window; assumed (speed only; case 3 with noise: 100 / 200 / 400 / 800 -> 1.59 / 0.87 / 0.56 / 0.46 s, loaded machine)
 tol_mps: 1.0e-11          # m/s, parallel-solver convergence; assumed (speed only)
-max_sweeps: 30            # parallel-solver sweeps per window before giving up; assumed
 use_true_state: ${sensors.vt_uses_true_state}  # paper: all states observable exactly for the VT
 metric: gauss_newton      # gradient (paper: lam' = J^T R^-1 r) | gauss_newton (lam' = kappa K^-1 J^T R^-1 r, beyond the paper); chosen on the case-1 step
 gauss_newton_gain: 20.0   # kappa of the gauss_newton metric [1/(m s)]; assumed, chosen on the case-1 step

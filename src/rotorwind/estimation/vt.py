@@ -57,7 +57,6 @@ class VTConfig:
     auto_batch: int = 8  # "auto": parallel below this many flights, sequential from it
     window: int = 100  # samples per Newton window (parallel solver)
     tol: float = 1e-11  # m/s, sweep convergence on w
-    max_sweeps: int = 30
     use_true_state: bool = True  # paper: all states observable exactly for the VT
     metric: str = "gauss_newton"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
     gauss_newton_gain: float = 20.0  # 1/(m s), kappa in lam' = kappa K^-1 G; assumed
@@ -90,7 +89,6 @@ class VTConfig:
             else cls.auto_batch,
             window=int(C.number(cfg, "window_samples", prefix, lo=1)),
             tol=C.positive(cfg, "tol_mps", prefix),
-            max_sweeps=int(C.number(cfg, "max_sweeps", prefix, lo=1)),
             use_true_state=bool(C.get(cfg, "use_true_state", prefix)),
         )
 
@@ -117,22 +115,41 @@ def _recursion_one(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
     G, M, wb, ok = G.tolist(), M.tolist(), w_bar.tolist(), ok.tolist()
     l0, l1, l2 = (float(v) for v in lam)
     w0, w1, w2 = (float(v) for v in w)
-    traj = []
+    traj, lams = [], []
     for n in range(len(G)):
         traj.append((w0, w1, w2))
-        if not ok[n]:
-            continue
-        d0, d1, d2 = w0 - wb[n][0], w1 - wb[n][1], w2 - wb[n][2]
-        m, g = M[n], G[n]
-        l0 = rho * l0 + beta * (g[0] + m[0][0] * d0 + m[0][1] * d1 + m[0][2] * d2)
-        l1 = rho * l1 + beta * (g[1] + m[1][0] * d0 + m[1][1] * d1 + m[1][2] * d2)
-        l2 = rho * l2 + beta * (g[2] + m[2][0] * d0 + m[2][1] * d1 + m[2][2] * d2)
-        norm = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
-        if norm > 0:
-            k = dt * a_max * math.tanh(norm) / norm
-            w0, w1, w2 = w0 + k * l0, w1 + k * l1, w2 + k * l2
-    end = (np.array([[l0, l1, l2]]), np.array([[w0, w1, w2]]))
-    return np.array(traj)[None], end[0], end[1]
+        if ok[n]:
+            d0, d1, d2 = w0 - wb[n][0], w1 - wb[n][1], w2 - wb[n][2]
+            m, g = M[n], G[n]
+            l0 = rho * l0 + beta * (g[0] + m[0][0] * d0 + m[0][1] * d1 + m[0][2] * d2)
+            l1 = rho * l1 + beta * (g[1] + m[1][0] * d0 + m[1][1] * d1 + m[1][2] * d2)
+            l2 = rho * l2 + beta * (g[2] + m[2][0] * d0 + m[2][1] * d1 + m[2][2] * d2)
+            norm = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+            if norm > 0:
+                k = dt * a_max * math.tanh(norm) / norm
+                w0, w1, w2 = w0 + k * l0, w1 + k * l1, w2 + k * l2
+        lams.append((l0, l1, l2))
+    return np.array(traj)[None], np.array(lams)[None], np.array([[w0, w1, w2]])
+
+
+class _Window:
+    """The parallel solver's sliding window: trajectory w_bar (B, L, 3) and linearisation
+    M (B, L, 3, 3) of the L samples from the first uncommitted one."""
+
+    def __init__(self, B: int):
+        self.w_bar = np.zeros((B, 0, 3))
+        self.M = np.zeros((B, 0, 3, 3))
+
+    @property
+    def length(self) -> int:
+        return self.w_bar.shape[1]
+
+    def extend(self, w_bar, M):
+        self.w_bar = np.concatenate([self.w_bar, w_bar], 1)
+        self.M = np.concatenate([self.M, M], 1)
+
+    def drop(self, k: int):
+        self.w_bar, self.M = self.w_bar[:, k:], self.M[:, k:]
 
 
 class VariationalEstimator:
@@ -225,57 +242,92 @@ class VariationalEstimator:
         return out, rnorm, {"sweeps": N}
 
     def _parallel(self, b: Batch, x, u, z):
+        """Newton waveform relaxation on a window sliding along the flight.
+
+        Each sweep evaluates the forcing at the previous sweep's trajectory over the window
+        [n0, n0 + W) in one batched call and runs the 3-D recursion with it linearised.  The
+        leading samples whose estimate no longer changes (< tol, every flight) are committed
+        with the co-state they end with, and the window slides on by as many; samples that
+        enter it start from the last estimate, and their linearisation (J at that first
+        trajectory) is taken once, when they enter.  The sweeps converge front first, a
+        hundred samples or so per sweep, so a short sliding window does the work of a long
+        fixed one with a fraction of the model evaluations.
+        """
         B, N = b.valid.shape
         rho, beta = self.cfg.recursion(b.dt)
         dt, a_max, W = b.dt, self.cfg.a_max, self.cfg.window
         lam, w = np.zeros((B, 3)), np.zeros((B, 3))
         out, rnorm = np.zeros((B, N, 3)), np.zeros((B, N))
-        valid = b.valid.numpy()
-        sweeps, worst = 0, 0.0
-        for n0 in range(0, N, W):
-            n1 = min(n0 + W, N)
-            xs, us, zs, ok = x[:, n0:n1], u[:, n0:n1], z[:, n0:n1], valid[:, n0:n1, None]
-            w_bar = np.repeat(w[:, None], n1 - n0, axis=1)  # guess: hold the last estimate
-            M, P = None, self._preconditioner(xs, us)
-            for _ in range(self.cfg.max_sweeps):
-                G, M_new, r = self._forcing(xs, us, zs, torch.from_numpy(w_bar), P, M is None)
-                if M is None:
-                    M = M_new
-                traj, lam_end, w_end = self._recursion(
-                    G, M, w_bar, ok, lam, w, rho, beta, dt, a_max
-                )
-                change = float(np.abs(traj - w_bar).max())
-                w_bar = traj
-                sweeps += 1
-                if change < self.cfg.tol:
-                    break
-            else:
-                raise RotorwindError(
-                    f"VT parallel solver: window at t = {b.t[n0]:.2f} s did not converge in "
-                    f"{self.cfg.max_sweeps} sweeps (last change {change:.2e} m/s); use "
-                    "estimator.solver=sequential or a shorter estimator.window_samples"
-                )
-            worst = max(worst, change)
-            out[:, n0:n1] = w_bar
-            rnorm[:, n0:n1] = r.norm(dim=-1).numpy()
-            lam, w = lam_end, w_end
-        return out, rnorm, {"sweeps": sweeps, "windows": -(-N // W), "last_change_mps": worst}
+        valid = b.valid.numpy()[..., None]
+        P = self._preconditioner_chunked(x, u)  # data only: once for the flight
+        win = _Window(B)
+        n0, sweeps, evals = 0, 0, 0
+        while n0 < N:
+            # Refill the window only when it has shrunk to half: new samples cost a Jacobian
+            # call of their own, worth it for hundreds of samples, not for a few.
+            n1 = min(n0 + (W if win.length <= W // 2 else win.length), N)
+            G, r = self._sweep_forcing(win, x, u, z, P, n0, n1, w)
+            evals += n1 - n0
+            traj, lams, w_end = self._recursion(
+                G, win.M, win.w_bar, valid[:, n0:n1], lam, w, rho, beta, dt, a_max
+            )
+            sweeps += 1
+            change = np.abs(traj - win.w_bar).max(axis=(0, 2))
+            over = np.flatnonzero(change >= self.cfg.tol)
+            # >= 1: the first sample's estimate is the committed state itself, so every sweep
+            # commits at least one sample and the solver cannot stall (at worst it is the
+            # sequential recursion).  A non-finite sample is caught after the solve.
+            k = max(1, int(over[0]) if over.size else n1 - n0)
+            win.w_bar = traj
+            out[:, n0 : n0 + k] = traj[:, :k]
+            rnorm[:, n0 : n0 + k] = r[:, :k].norm(dim=-1).numpy()
+            lam = lams[:, k - 1]
+            w = traj[:, k] if k < n1 - n0 else w_end
+            win.drop(k)
+            n0 += k
+        return out, rnorm, {"sweeps": sweeps, "evaluations_per_sample": evals / max(N, 1)}
+
+    def _sweep_forcing(self, win, x, u, z, P, n0, n1, w):
+        """Forcing over [n0, n1) at the window's trajectory; samples new to the window get
+        the last estimate as their guess and their linearisation there."""
+        have = win.length
+        parts_G, parts_r = [], []
+        if have:
+            sl = slice(n0, n0 + have)
+            Ps = None if P is None else P[:, sl]
+            G, _, r = self._forcing(
+                x[:, sl], u[:, sl], z[:, sl], torch.from_numpy(win.w_bar), Ps, False
+            )
+            parts_G.append(G)
+            parts_r.append(r)
+        if n0 + have < n1:
+            sl = slice(n0 + have, n1)
+            last = win.w_bar[:, -1] if have else w
+            guess = np.repeat(last[:, None], n1 - n0 - have, axis=1)
+            Ps = None if P is None else P[:, sl]
+            G, M, r = self._forcing(x[:, sl], u[:, sl], z[:, sl], torch.from_numpy(guess), Ps, True)
+            win.extend(guess, M)
+            parts_G.append(G)
+            parts_r.append(r)
+        return np.concatenate(parts_G, 1), torch.cat(parts_r, 1)
 
     @staticmethod
     def _recursion(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
-        """The 3-D recursion over one window with G linearised about w_bar; (B, W, 3) arrays."""
+        """The 3-D recursion over one window with G linearised about w_bar; (B, W, 3) arrays.
+        Returns w entering each sample, lam leaving it, and w after the last."""
         if w_bar.shape[0] == 1:
             return _recursion_one(
                 G[0], M[0], w_bar[0], ok[0, :, 0], lam[0], w[0], rho, beta, dt, a_max
             )
-        traj = np.empty_like(w_bar)
+        traj, lams = np.empty_like(w_bar), np.empty_like(w_bar)
         for n in range(w_bar.shape[1]):
             traj[:, n] = w
             g = G[:, n] + np.einsum("bij,bj->bi", M[:, n], w - w_bar[:, n])
             lam_new = rho * lam + beta * g
             lam = np.where(ok[:, n], lam_new, lam)
             w = np.where(ok[:, n], w + dt * _accel_dir(lam, a_max), w)
-        return traj, lam, w
+            lams[:, n] = lam
+        return traj, lams, w
 
     def _use_parallel(self, b: Batch) -> bool:
         """Parallel-in-time pays for a few flights (per-call overhead dominates); for many
