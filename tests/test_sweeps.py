@@ -76,4 +76,4 @@ def test_summary_tables_from_rows():
     text = refresh_table([{"refresh_threshold": 0.05, "case3": case}])
     assert "| 5 | 7 | 1.25 | 0.100, 0.200, 0.300 | yes |" in text
     with pytest.raises(ConfigError, match="sweep_summary.kind"):
-        SweepSummary(kind="width")
+        SweepSummary(kind="nope")

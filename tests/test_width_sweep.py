@@ -229,6 +229,9 @@ def test_two_width_sweep_end_to_end(tmp_path):
     assert (manifest.stat().st_mtime_ns if manifest.exists() else None) == before
     for job in ("0", "1"):
         assert (sweep / job / "export" / "manifest.json").is_file()  # exported per job
+    # the experiment's Hydra callback summarised the sweep when its last job ended
+    auto = json.loads((sweep / "summary" / "width_sweep.json").read_text())
+    assert auto["sweeps"][0]["widths"] == [4, 8]
     out = subprocess.run(
         [
             sys.executable,

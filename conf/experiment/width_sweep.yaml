@@ -4,7 +4,8 @@
 # coefficients, the same data and the same training budget for every width (docs/width_sweep.md).
 #   python scripts/train.py -m +experiment=width_sweep                 # reduced budget, 7 widths
 #   python scripts/train.py -m +experiment=width_sweep width_budget=full 'model.hidden=[8,8],[12,12]'
-#   python scripts/width_sweep.py sweep_dir=multirun/width_sweep/<time>
+#   (writes <sweep dir>/summary/width_sweep.* at the end; python scripts/width_sweep.py sweep_dir=...
+#   re-summarises a sweep, also beside others: compare_dirs=[...])
 defaults:
   - /width_budget: reduced          # reduced | full (conf/width_budget/; full = the shipped training); assumed
   - override /hydra/launcher: local_joblib   # joblib, 2 jobs at a time (one per core); assumed
@@ -14,6 +15,12 @@ export_dir: ${hydra:runtime.output_dir}/export  # path; each job's own directory
 figure_every_n_epochs: 0  # epochs; TensorBoard figures at the end of each job only; assumed
 
 hydra:
+  callbacks:
+    sweep_summary:          # when the last job ends: width_sweep.{md,json,png} into <sweep dir>/summary
+      _target_: rotorwind.evaluation.sweep_summary.SweepSummary
+      kind: width
+      target_pct: 1.0       # %, max error target of every network; paper
+      claim_min_width: 18   # tanh units; paper: the widths meeting the target are "greater than 18"
   sweep:
     dir: multirun/width_sweep/${now:%Y-%m-%d_%H-%M-%S}  # path of the sweep (the summary's sweep_dir); assumed
     subdir: ${hydra.job.num}        # job number; the width is read from <job>/.hydra/config.yaml
