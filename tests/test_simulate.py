@@ -7,21 +7,20 @@ import copy
 import dataclasses
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import yaml
 from hydra import compose, initialize_config_dir
 from hydra.errors import MissingConfigException
+from scripts_runner import run_script
 
 from rotorwind.errors import ConfigError, EnvelopeError
 from rotorwind.flight.lqr import LQRConfig, StabilityAugmentation
 from rotorwind.flight.run import Setup, fly
 from rotorwind.flight.simulate import SimConfig, simulate
 from rotorwind.flight.wind import SinusoidWind, StepWind
-from rotorwind.paths import CONF_DIR, ROOT
+from rotorwind.paths import CONF_DIR
 from rotorwind.tasks.simulate import run
 from rotorwind.vehicle.dynamics import AnalyticLoads, VehicleModel
 from rotorwind.vehicle.params import default_vehicle
@@ -351,13 +350,7 @@ def test_unknown_case_fails_in_hydra_compose():
 
 def _script(tmp_path, *args):
     run_dir = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "simulate.py"), *args, f"hydra.run.dir={run_dir}"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=180,
-    )
+    proc = run_script("simulate", *args, f"hydra.run.dir={run_dir}", cwd=tmp_path, timeout=180)
     return proc, run_dir
 
 

@@ -2,16 +2,15 @@
 
 import json
 import pickle
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
+from scripts_runner import run_script
 from surrogate_fixtures import TINY_TRAIN, compose_train, compose_verify, tiny_train_cfg
 
 from rotorwind.errors import CheckpointError, ConfigError
-from rotorwind.paths import CHECKPOINT_DIR, ROOT
+from rotorwind.paths import CHECKPOINT_DIR
 from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.surrogate.train import train
 from rotorwind.surrogate.verify import verify
@@ -109,18 +108,11 @@ def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path):
     for r in rows:
         assert {"name", "max_abs_err", "max_abs_value", "max_err_pct"} <= set(r)
     # the script exits non-zero when a network misses the target
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "verify_surrogates.py"),
-            f"checkpoints={tmp_path / 'export'}",
-            "grid_points=21",
-            f"hydra.run.dir={tmp_path / 'verify_script'}",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=120,
+    out = run_script(
+        "verify_surrogates",
+        f"checkpoints={tmp_path / 'export'}",
+        "grid_points=21",
+        f"hydra.run.dir={tmp_path / 'verify_script'}",
     )
     assert out.returncode == 1, out.stderr[-2000:]
     assert "FAILED" in out.stdout and (tmp_path / "verify_script" / "verify.json").is_file()
@@ -128,20 +120,8 @@ def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path):
 
 @pytest.mark.slow
 def test_multirun_sweep_exports_per_job(tmp_path):
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "train.py"),
-            "-m",
-            *TINY_TRAIN,
-            "seed=0,1",
-            f"hydra.sweep.dir={tmp_path / 'sweep'}",
-            "threads=1",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
+    out = run_script(
+        "train", "-m", *TINY_TRAIN, "seed=0,1", f"hydra.sweep.dir={tmp_path / 'sweep'}", "threads=1"
     )
     assert out.returncode == 0, out.stderr[-3000:]  # a sweep job missing the target only reports
     for job in ("0", "1"):

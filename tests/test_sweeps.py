@@ -5,25 +5,20 @@ leave its jobs' results and the summary (figure, JSON, markdown table) in its sw
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 
 import pytest
+from scripts_runner import run_script
 
 from rotorwind.errors import ConfigError
 from rotorwind.evaluation.claims import amax_table, refresh_table
 from rotorwind.evaluation.sweep_summary import SweepSummary
-from rotorwind.paths import ROOT
 
 SHORT = ["duration_s=2.0", "coefficients=analytic"]
 
 
 def _multirun(tmp_path, *overrides):
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    cmd = [sys.executable, str(ROOT / "scripts" / "evaluate.py"), "-m", *overrides, *SHORT]
-    cmd.append(f"hydra.sweep.dir={tmp_path}")
-    done = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    sweep = f"hydra.sweep.dir={tmp_path}"
+    done = run_script("evaluate", "-m", *overrides, *SHORT, sweep, cwd=tmp_path, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     return tmp_path / "summary"
 

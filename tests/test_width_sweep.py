@@ -2,17 +2,16 @@
 with known answers, and a two-width sweep end to end (real configs, joblib launcher, Lightning)."""
 
 import json
-import subprocess
-import sys
 
 import pytest
 import yaml
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from scripts_runner import run_script
 from surrogate_fixtures import TINY_TRAIN, compose_train
 
 from rotorwind.errors import ConfigError, RotorwindError
-from rotorwind.paths import CHECKPOINT_DIR, CONF_DIR, ROOT
+from rotorwind.paths import CHECKPOINT_DIR, CONF_DIR
 from rotorwind.surrogate.data import NAMES
 from rotorwind.surrogate.width_sweep import (
     combined_verdict,
@@ -209,21 +208,14 @@ def test_two_width_sweep_end_to_end(tmp_path):
     manifest = CHECKPOINT_DIR / "manifest.json"
     before = manifest.stat().st_mtime_ns if manifest.exists() else None
     sweep = tmp_path / "sweep"
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "train.py"),
-            "-m",
-            "+experiment=width_sweep",
-            *TINY_TRAIN,
-            "model.hidden=[4,4],[8,8]",
-            "logger=csv",
-            f"hydra.sweep.dir={sweep}",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
+    out = run_script(
+        "train",
+        "-m",
+        "+experiment=width_sweep",
+        *TINY_TRAIN,
+        "model.hidden=[4,4],[8,8]",
+        "logger=csv",
+        f"hydra.sweep.dir={sweep}",
     )
     assert out.returncode == 0, out.stderr[-3000:]
     assert (manifest.stat().st_mtime_ns if manifest.exists() else None) == before
@@ -232,18 +224,7 @@ def test_two_width_sweep_end_to_end(tmp_path):
     # the experiment's Hydra callback summarised the sweep when its last job ended
     auto = json.loads((sweep / "summary" / "width_sweep.json").read_text())
     assert auto["sweeps"][0]["widths"] == [4, 8]
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "scripts" / "width_sweep.py"),
-            f"sweep_dir={sweep}",
-            f"hydra.run.dir={tmp_path / 'summary'}",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=120,
-    )
+    out = run_script("width_sweep", f"sweep_dir={sweep}", f"hydra.run.dir={tmp_path / 'summary'}")
     assert out.returncode == 0, out.stderr[-3000:]
     assert "| Cx |" in out.stdout
     res = json.loads((sweep / "width_sweep.json").read_text())
