@@ -205,3 +205,6 @@ def test_solver_config():
         EKFConfig.from_config({**cfg, "window_samples": 0}, PAPER_STATE_SIGMA)
     with pytest.raises(ConfigError, match="estimator.tol"):
         EKFConfig.from_config({**cfg, "tol": -1.0}, PAPER_STATE_SIGMA)
+    with pytest.raises(ConfigError, match="estimator.refresh_noise_floor"):
+        EKFConfig.from_config({**cfg, "refresh_noise_floor": -3.0}, PAPER_STATE_SIGMA)
+    assert parsed.refresh_noise_floor == cfg["refresh_noise_floor"] == 3.0
