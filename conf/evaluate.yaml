@@ -14,6 +14,7 @@ seed: null                # null: each case's own seed (conf/case/*.yaml); an in
 duration_s: null          # null: each case's duration; a number shortens every case (tests, quick looks)
 checkpoints: null         # folder of exported networks; null = the shipped checkpoints/
 coefficients: networks    # networks | analytic (ablation without surrogate error)
+final_window_s: 5.0       # s, the last seconds of each flight whose mean error is reported as the final error (results.json final_mean_err_mps); assumed
 ekf_turbulence_from_case: true  # paper: V of Eq. (33) = diag of the case's turbulence sigma^2
 # Sensor variants, the first is primary (results.json "cases"). The paper's Table 2 sigma_y of
 # 4.7e-5 m/s for the VT is far below what 0.05 m/s^2 accelerometer noise allows (see the

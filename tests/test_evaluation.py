@@ -40,6 +40,19 @@ def test_step_response_overshoot_and_settling():
     assert never["w_settle_time_s"] is None and never["w_overshoot_mps"] == 0.0
 
 
+def test_final_window_mean_error():
+    from rotorwind.evaluation.metrics import final_window
+
+    t = np.arange(0.0, 10.01, 0.01)
+    truth = np.zeros((t.size, 3))
+    est = np.where(t[:, None] >= 6.0, [0.1, -0.2, 0.0], [5.0, 5.0, 5.0])
+    out = final_window(t, est, truth, 4.0, tol=0.15)
+    assert out["final_window_s"] == pytest.approx([6.0, 10.0])
+    assert out["final_mean_err_mps"] == pytest.approx([0.1, -0.2, 0.0])
+    assert out["final_abs_err_max_mps"] == pytest.approx(0.2) and not out["tends_to_truth"]
+    assert "tends_to_truth" not in final_window(t, est, truth, 4.0)
+
+
 def test_window_mask_rejects_empty_window():
     t = np.linspace(0, 1, 11)
     assert window_mask(t, (0.2, 0.5)).sum() == 4
@@ -72,6 +85,7 @@ def test_evaluate_end_to_end_shortened(tmp_path):
             assert c[est]["wall_time_s"] > 0
         assert len(c["truth"]["mean_mps"]) == 3 and c["window_s"][1] == 3.0
     assert "w_overshoot_mps" in saved["cases"]["case1"]["vt"]
+    assert len(saved["cases"]["case3"]["ekf"]["final_mean_err_mps"]) == 3
     report = (tmp_path / "report.md").read_text()
     assert "Timing" in report and "case3" in report
     # the report is built from results.json: change a number there and the report follows
@@ -110,6 +124,8 @@ def test_unknown_case_fails_before_running(tmp_path):
 
     with pytest.raises(ConfigError, match="unknown case 'case9'"):
         evaluate(_cfg(["cases=[case9]", "coefficients=analytic"]), tmp_path)
+    with pytest.raises(ConfigError, match="final_window_s"):
+        evaluate(_cfg(["cases=[case3]", "coefficients=analytic", "final_window_s=-1"]), tmp_path)
     assert list(tmp_path.iterdir()) == []
 
 

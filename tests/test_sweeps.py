@@ -67,8 +67,14 @@ def test_summary_tables_from_rows():
         }
     ]
     assert "| 1 | 1.50 | 0.060 | 0.010 | 0.100, 0.200, 0.300 |" in amax_table(amax)
-    case = {"refreshes": 7, "wall_time_s": 1.25, "rmse_mps": [0.1, 0.2, 0.3], "converged": True}
+    case = {
+        "refreshes": 7,
+        "wall_time_s": 1.25,
+        "rmse_mps": [0.1, 0.2, 0.3],
+        "final_mean_err_mps": [0.01, -0.02, 0.0],
+        "converged": True,
+    }
     text = refresh_table([{"refresh_threshold": 0.05, "case3": case}])
-    assert "| 5 | 7 | 1.25 | 0.100, 0.200, 0.300 | yes |" in text
+    assert "| 5 | 7 | 1.25 | 0.100, 0.200, 0.300 | 0.010, -0.020, 0.000 | yes |" in text
     with pytest.raises(ConfigError, match="sweep_summary.kind"):
         SweepSummary(kind="nope")

@@ -63,6 +63,7 @@ def refresh_rows(runs) -> list[dict]:
                 "wall_time_s": e["wall_time_s"],
                 "rmse_mps": e["rmse_mps"],
                 "max_abs_err_mps": e["max_abs_err_mps"],
+                "final_mean_err_mps": e.get("final_mean_err_mps"),
                 "converged": bool(np.all(np.isfinite(e["rmse_mps"])) and max(e["rmse_mps"]) < 1.0),
             }
         rows.append(row)
@@ -98,14 +99,15 @@ def amax_table(rows) -> str:
 def refresh_table(rows) -> str:
     cases = [c for c in ("case3", "case4") if rows and c in rows[0]]
     head = "| threshold [%] |" + "".join(
-        f" {c} refreshes | {c} EKF wall [s] | {c} rmse (u, v, w) [m/s] | {c} converged |"
+        f" {c} refreshes | {c} EKF wall [s] | {c} rmse (u, v, w) [m/s] | "
+        f"{c} final error, last 5 s (u, v, w) [m/s] | {c} converged |"
         for c in cases
     )
-    lines = [head, "|---|" + "---|---|---|---|" * len(cases)]
+    lines = [head, "|---|" + "---|---|---|---|---|" * len(cases)]
     for r in rows:
         cells = "".join(
             f" {r[c]['refreshes']} | {_n(r[c]['wall_time_s'], 2)} | {_vec(r[c]['rmse_mps'])} | "
-            f"{'yes' if r[c]['converged'] else 'no'} |"
+            f"{_vec(r[c].get('final_mean_err_mps'))} | {'yes' if r[c]['converged'] else 'no'} |"
             for c in cases
         )
         lines.append(f"| {100 * r['refresh_threshold']:g} |{cells}")

@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
 from ..atomic import write_json
-from ..config import to_plain
+from ..config import number, to_plain
 from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
 from ..estimation.figures import wind_figure
@@ -27,7 +27,7 @@ from ..paths import CONF_DIR
 from ..vehicle.params import VehicleParams
 from .bounds import mean_wind_bound
 from .checks import paper_checks
-from .metrics import error_stats, series_stats, step_response, window_mask
+from .metrics import error_stats, final_window, series_stats, step_response, window_mask
 from .report import write_report
 
 ESTIMATORS = ("vt", "ekf")
@@ -63,7 +63,7 @@ def _ekf_config(base: dict, case: dict, from_case: bool) -> dict:
     return cfg
 
 
-def score_case(case: dict, log, estimates: dict) -> dict:
+def score_case(case: dict, log, estimates: dict, final_s: float = 5.0) -> dict:
     t = log.t
     mask = window_mask(t, case["window_s"])
     truth = log.wind_true
@@ -79,6 +79,7 @@ def score_case(case: dict, log, estimates: dict) -> dict:
             **error_stats(w[mask], truth[mask]),
             "wall_time_s": est.diagnostics["wall_time_s"],
             "diagnostics": est.diagnostics,
+            **final_window(t, w, truth, final_s),
         }
         if case.get("step_time_s") is not None:
             final = float(truth[-1, 2])
@@ -113,7 +114,7 @@ def run_variant(cfg: dict, variant: dict, names, coefs, params, bar, out_dir: Pa
             )
             estimator = build_estimator(ec, params, SensorNoise.from_config(cfg["sensors"]), coefs)
             (estimates[est_name],) = estimate(estimator, log)
-        res = score_case(case, log, estimates)
+        res = score_case(case, log, estimates, float(cfg.get("final_window_s", 5.0)))
         res["sim_wall_time_s"] = sim_wall
         res["bound"] = mean_wind_bound(coefs, params, log, case["window_s"], sensors.accel_sigma)
         results[name] = res
@@ -144,6 +145,7 @@ def evaluate(cfg, out_dir: Path) -> dict:
     variants[0] = {**variants[0], "primary": True}
     for name in names:  # fail on a bad case name before anything runs
         case_config(name, cfg.get("seed"), cfg.get("duration_s"))
+    cfg["final_window_s"] = number(cfg, "final_window_s", lo=0.0, strict_lo=True)
     params = VehicleParams.from_config(cfg["vehicle"])
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
     start = time.perf_counter()

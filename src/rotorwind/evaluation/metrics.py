@@ -50,3 +50,18 @@ def step_response(t: np.ndarray, est: np.ndarray, t_step: float, final: float, b
     else:
         settle = float(t[after][outside[-1] + 1] - t_step)
     return {"w_overshoot_mps": overshoot, "w_settle_time_s": settle}
+
+
+def final_window(t, est, truth, seconds: float, tol: float | None = None) -> dict:
+    """Mean error over the last `seconds` of the flight (where a converging estimate has
+    settled) and, with tol, whether every component is within tol of the truth there."""
+    mask = t >= t[-1] - seconds - 1e-9
+    err = (est[mask] - truth[mask]).mean(0)
+    out = {
+        "final_window_s": [float(t[mask][0]), float(t[-1])],
+        "final_mean_err_mps": err.tolist(),
+        "final_abs_err_max_mps": float(np.abs(err).max()),
+    }
+    if tol is not None:
+        out["tends_to_truth"] = bool(np.abs(err).max() <= tol)
+    return out

@@ -32,6 +32,7 @@ from ..flight.run import Setup, fly, versions
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
 from .evaluate import _ekf_config, case_config, score_case
+from .metrics import final_window
 
 FILTERS = (("ekf", "ekf"), ("ekf_scheduled", "scheduled"))  # result name, config key
 COMPONENTS = ("u_g", "v_g", "w_g")
@@ -59,19 +60,6 @@ def _settings(cfg) -> dict:
         "cases": names,
         "variants": variants,
         "figure_variant": figure_variant,
-    }
-
-
-def final_window(t, est, truth, seconds: float, tol: float) -> dict:
-    """Mean error over the last `seconds` of the flight and whether every component is within
-    tol of the truth there."""
-    mask = t >= t[-1] - seconds - 1e-9
-    err = (est[mask] - truth[mask]).mean(0)
-    return {
-        "final_window_s": [float(t[mask][0]), float(t[-1])],
-        "final_mean_err_mps": err.tolist(),
-        "final_abs_err_max_mps": float(np.abs(err).max()),
-        "tends_to_truth": bool(np.abs(err).max() <= tol),
     }
 
 
