@@ -57,6 +57,7 @@ from scipy.linalg import solve_continuous_are
 
 from .. import config as C
 from ..errors import ConfigError, RotorwindError
+from ..gcpause import without_gc
 from ..vehicle.linear import batched_jacobian
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .relaxation import WindowRelaxation, _chain, _scaled, linear_rk4
@@ -242,6 +243,7 @@ class KalmanBucyFilter:
         sigma = np.concatenate([np.asarray(self.cfg.state_sigma[:9]), np.zeros(3)])
         return np.maximum(paper, self.cfg.refresh_noise_floor * sigma / self.cfg.refresh_threshold)
 
+    @without_gc
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
         start = time.perf_counter()
         env = envelope_counter(self.model)

@@ -53,6 +53,7 @@ import torch
 
 from .. import config as C
 from ..errors import ConfigError, RotorwindError, TrimError
+from ..gcpause import without_gc
 from ..vehicle.trim import trim_level
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .ekf import EKFConfig, KalmanBucyFilter, _initial_state
@@ -287,6 +288,7 @@ class ScheduledKalmanFilter(KalmanBucyFilter):
         return table
 
     # -- filter --------------------------------------------------------------------------------
+    @without_gc
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
         t_table = time.perf_counter()
         cached = dt_cached = b.dt in self._tables

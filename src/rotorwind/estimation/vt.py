@@ -38,6 +38,7 @@ import torch
 
 from .. import config as C
 from ..errors import ConfigError, RotorwindError
+from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian
 
@@ -338,6 +339,7 @@ class VariationalEstimator:
         return self.cfg.solver == "parallel"
 
     # -- public ----------------------------------------------------------------------------------
+    @without_gc
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
         start = time.perf_counter()
         env = envelope_counter(self.model)

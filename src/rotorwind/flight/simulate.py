@@ -15,6 +15,7 @@ import numpy as np
 from .. import config as C
 from ..constants import DEG
 from ..errors import ConfigError, EnvelopeError
+from ..gcpause import without_gc
 from ..vehicle.dynamics import STATE_NAMES, VehicleModel
 from .lqr import StabilityAugmentation
 
@@ -88,6 +89,7 @@ def _check_envelope(t, x, airspeed, cfg: SimConfig):
         _leave(t, x, reason)
 
 
+@without_gc
 def simulate(
     model: VehicleModel,
     sas: StabilityAugmentation,
