@@ -144,3 +144,21 @@ def test_aggregate_of_hand_made_results():
     iv = agg["cases"]["case3"]["vt"]["mean_err_mps"]["ug"]
     assert iv["mean"] == pytest.approx(0.02) and iv["n"] == 2
     assert iv["half_width"] == pytest.approx(12.7062047 * np.std([0.01, 0.03], ddof=1) / np.sqrt(2))
+
+
+def test_noisy_copies_redraw_only_the_sensor_noise():
+    """The batched-VT benchmark's flights: same truth, independent noise per copy."""
+    import yaml
+    from flight_fixtures import short_flight
+
+    from rotorwind.evaluation.bench import noisy_copies
+    from rotorwind.flight.sensors import SensorNoise
+    from rotorwind.paths import CONF_DIR
+
+    log = short_flight(0.5, {"mean_mps": [1.0, 0.0, 0.0]}, noise=True, seed=0)
+    sensors = SensorNoise.from_config(yaml.safe_load((CONF_DIR / "sensors/paper.yaml").read_text()))
+    a, b = noisy_copies(log, sensors, 2)
+    assert a.state_true is log.state_true and np.array_equal(a.wind_true, log.wind_true)
+    assert not np.array_equal(a.state, b.state) and not np.array_equal(a.accel, b.accel)
+    noise = (a.state - a.state_true)[:, :3]
+    assert noise.std() == pytest.approx(0.1, rel=0.3)  # the paper's velocity sigma

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import statistics
 import time
@@ -36,16 +37,7 @@ def noisy_copies(log: FlightLog, sensors: SensorNoise, n: int, seed: int = 1) ->
     out = []
     for rng in rngs:
         state, accel = sensors.measure(log.state_true, log.accel_true, rng)
-        out.append(
-            FlightLog(
-                t=log.t,
-                state=state,
-                accel=accel,
-                controls=log.controls,
-                state_true=log.state_true,
-                wind_true=log.wind_true,
-            )
-        )
+        out.append(dataclasses.replace(log, state=state, accel=accel))  # truth arrays shared
     return out
 
 
