@@ -26,6 +26,7 @@ def test_error_stats_known_answers():
     assert s["max_err_pct_of_peak"][0] == pytest.approx(10.0)
     assert s["max_err_pct_of_peak"][1] is None  # zero truth: no peak to relate to
     assert s["max_err_pct_of_peak"][2] == pytest.approx(20.0)
+    assert s["peak_abs_true_mps"] == pytest.approx([1.0, 0.0, 2.0])
 
 
 def test_step_response_overshoot_and_settling():
@@ -106,12 +107,12 @@ def test_miss_reason_from_the_bound_and_the_noise_free_twin():
             "per_sample_std_mps": [0.2, 0.2, 0.2],
             "samples": 1001,
         },
-        "vt": {"max_abs_err_mps": [0.3, 0.3, 0.3], "max_err_pct_of_peak": [15.0, 15.0, 15.0]},
+        "vt": {"peak_abs_true_mps": [2.0, 2.0, 2.0]},
     }
     infeasible = {"name": "x", "bar": 0.005, "estimator": "vt", "metric": "max_abs_err_mps"}
     assert "below the Cramer-Rao bound" in miss_reason({**infeasible, "component": 1}, c, None)
     pct = {"name": "y", "bar": 5.0, "estimator": "vt", "metric": "max_err_pct_of_peak"}
-    # peak = 0.3 / 0.15 = 2 m/s, bar = 0.1 m/s, need = 0.01 s * (0.2 / 0.1)^2 = 0.04 s
+    # peak 2 m/s, bar 5 % of it = 0.1 m/s, need = 0.01 s * (0.2 / 0.1)^2 = 0.04 s
     text = miss_reason({**pct, "component": 0}, c, {"y": {"value": 1.0, "pass": True}})
     assert "(0.1000 m/s)" in text and ">= 0.040 s" in text
     assert "Without sensor noise: 1.0000, met." in text

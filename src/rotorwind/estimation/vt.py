@@ -19,10 +19,11 @@ the integrator.  One g evaluation and one VJP per sample.  A sample with any non
 
 Two solvers give the same discrete solution:
 - ``sequential``: the recursion above, one batched model call per sample;
-- ``parallel`` (default): Newton waveform relaxation over windows of samples.  Each sweep
-  evaluates g and the VJP for the whole window in one batched call at the previous sweep's
-  trajectory, then runs the cheap 3-D recursion with G linearised around it,
-  G(w) ~ G(w_bar) - J^T R^-1 J (w - w_bar), J from one batched reverse pass per window.  At
+- ``parallel`` (default): Newton waveform relaxation on a window sliding along the flight.
+  Each sweep evaluates g and the VJP for the whole window in one batched call at the previous
+  sweep's trajectory, then runs the cheap 3-D recursion with G linearised around it,
+  G(w) ~ G(w_bar) - J^T R^-1 J (w - w_bar), J taken once per sample, when it enters the
+  window; the converged leading samples are committed and the window slides on.  At
   convergence w == w_bar, so the result is the sequential solution (to `tol`), not an
   approximation of it; the linearisation only decides how fast the sweeps converge.
 """
@@ -56,7 +57,7 @@ class VTConfig:
     algebraic_gain: float = 0.01  # (m s)/(m/s^2)..., lam = c G for the algebraic form
     solver: str = "auto"
     auto_batch: int = 8  # "auto": parallel below this many flights, sequential from it
-    window: int = 100  # samples per Newton window (parallel solver)
+    window: int = 800  # samples in the parallel solver's sliding window
     tol: float = 1e-11  # m/s, sweep convergence on w
     use_true_state: bool = True  # paper: all states observable exactly for the VT
     metric: str = "gauss_newton"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
@@ -211,8 +212,8 @@ class VariationalEstimator:
                       moves each direction at a speed proportional to its information, which
                       drags u_g along in a w_g step.
         The linearisation only sets how fast the parallel solver's sweeps converge: with J at
-        the first sweep's trajectory instead of J0 they take ~35 % fewer (measured on case 3),
-        which pays for the three extra reverse passes once per window.
+        the trajectory where a sample enters the window instead of J0 they take ~35 % fewer
+        (measured on case 3), which pays for the three extra reverse passes on those samples.
         """
         G, M, r = self._gradient(x, u, z, w, need_jacobian)
         if P is None:
@@ -250,9 +251,9 @@ class VariationalEstimator:
         leading samples whose estimate no longer changes (< tol, every flight) are committed
         with the co-state they end with, and the window slides on by as many; samples that
         enter it start from the last estimate, and their linearisation (J at that first
-        trajectory) is taken once, when they enter.  The sweeps converge front first, a
-        hundred samples or so per sweep, so a short sliding window does the work of a long
-        fixed one with a fraction of the model evaluations.
+        trajectory) is taken once, when they enter.  The sweeps converge front first, ~85
+        samples per sweep on case 3: sliding, the window re-evaluates ~7 times per sample what
+        fixed windows of the same length re-evaluated ~10 times.
         """
         B, N = b.valid.shape
         rho, beta = self.cfg.recursion(b.dt)
@@ -332,7 +333,7 @@ class VariationalEstimator:
 
     def _use_parallel(self, b: Batch) -> bool:
         """Parallel-in-time pays for a few flights (per-call overhead dominates); for many
-        flights at once each batched call is compute-bound and the ~12 model evaluations per
+        flights at once each batched call is compute-bound and the ~7 model evaluations per
         sample of the sweeps cost more than the sequential solver's one."""
         if self.cfg.solver == "auto":
             return b.valid.shape[0] < self.cfg.auto_batch

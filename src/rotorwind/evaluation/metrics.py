@@ -29,6 +29,7 @@ def error_stats(est: np.ndarray, truth: np.ndarray) -> dict:
         "max_abs_err_mps": np.abs(err).max(0).tolist(),
         "mean_err_mps": (est.mean(0) - truth.mean(0)).tolist(),
         "max_err_pct_of_peak": [None if np.isnan(p) else float(p) for p in pct],
+        "peak_abs_true_mps": peak.tolist(),
     }
 
 

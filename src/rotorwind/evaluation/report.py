@@ -76,9 +76,7 @@ def _bar_mps(k: dict, c: dict) -> float:
     """The bar in m/s (a % of peak bar times the component's peak |true value|)."""
     if k.get("metric") != "max_err_pct_of_peak":
         return k["bar"]
-    est, i = c[k["estimator"]], k["component"]
-    peak = est["max_abs_err_mps"][i] / (est["max_err_pct_of_peak"][i] / 100.0)
-    return k["bar"] * peak / 100.0
+    return k["bar"] * c[k["estimator"]]["peak_abs_true_mps"][k["component"]] / 100.0
 
 
 def miss_reason(k: dict, c: dict, other: dict | None) -> str:

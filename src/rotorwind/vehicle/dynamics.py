@@ -113,7 +113,7 @@ class VehicleModel:
 
     def specific_force(self, x, u, w):
         """The accelerometer model g alone: the loads without their moments (a network load
-        model then skips its moment networks, the VT's main cost)."""
+        model then skips its moment networks: 4 of its 12 are evaluated, not 8)."""
         (X, Y, Z, *_), _, _ = self._loads(x, u, w, moments=False)
         m = self.params.mass
         return pack((X / m, Y / m, Z / m), x)
