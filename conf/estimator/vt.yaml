@@ -11,5 +11,6 @@ auto_batch: 8             # flights from which "auto" runs the sequential solver
 window_samples: 800       # samples in the parallel solver's sliding window; assumed (speed only; case 3 with noise: 100 / 200 / 400 / 800 -> 1.59 / 0.87 / 0.56 / 0.46 s, loaded machine)
 tol_mps: 1.0e-11          # m/s, parallel-solver convergence; assumed (speed only)
 use_true_state: ${sensors.vt_uses_true_state}  # paper: all states observable exactly for the VT
+missing_true_state: measured  # a log without the true state (CSV, Parquet, real flight): measured (fall back, logged; estimate.npz records state_used) | error (refuse)
 metric: gauss_newton      # gradient (paper: lam' = J^T R^-1 r) | gauss_newton (lam' = kappa K^-1 J^T R^-1 r, beyond the paper); chosen on the case-1 step
 gauss_newton_gain: 20.0   # kappa of the gauss_newton metric [1/(m s)]; assumed, chosen on the case-1 step

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import logging
+
 from ..config import get, to_plain
-from ..errors import ConfigError
+from ..errors import ConfigError, LogFormatError
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
 from .base import stack_logs
@@ -13,6 +15,7 @@ from .vt import VariationalEstimator, VTConfig
 
 ESTIMATORS = ("vt", "ekf", "ekf_scheduled")
 COEFFICIENTS = ("networks", "analytic")
+_log = logging.getLogger(__name__)
 
 
 def coefficient_set(kind: str, params: VehicleParams, checkpoints=None):
@@ -44,16 +47,51 @@ def build_estimator(est_cfg, params: VehicleParams, sensors: SensorNoise, coefs)
     raise ConfigError("estimator.name", f"unknown estimator {name!r}; one of {ESTIMATORS}")
 
 
-def batch_for(estimator, logs):
-    """Stack logs with the fields this estimator reads."""
+def vt_state_used(estimator, logs) -> str:
+    """'true' or 'measured': the state the VT is evaluated at on these logs.
+
+    use_true_state asks for the exact state (the paper's setting); a log without it (CSV,
+    Parquet, a real flight) falls back to the measured state with a logged notice, or is
+    refused when ``missing_true_state: error``.
+    """
+    if not estimator.cfg.use_true_state:
+        return "measured"
+    if all(lg.state_true is not None for lg in logs):
+        return "true"
+    if estimator.cfg.missing_true_state == "error":
+        raise LogFormatError(
+            "the VT is set to read the true state (use_true_state) but the log has none; "
+            "set sensors.vt_uses_true_state=false, or estimator.missing_true_state=measured"
+        )
+    _log.warning("VT: the log has no true state; the VT reads the measured state instead")
+    return "measured"
+
+
+def _batch(estimator, logs):
+    """(Batch, state_used) for this estimator; state_used is None except for the VT."""
     logs = list(logs) if not hasattr(logs, "t") else [logs]
     if estimator.name == "vt":
-        truth = estimator.cfg.use_true_state and all(lg.state_true is not None for lg in logs)
-        return stack_logs(logs, "state_true" if truth else "state", "accel")
+        used = vt_state_used(estimator, logs)
+        return stack_logs(logs, "state_true" if used == "true" else "state", "accel"), used
     initial = "state_true" if estimator.cfg.initial_state == "truth" else None
-    return stack_logs(logs, "state", "state", initial_field=initial)
+    return stack_logs(logs, "state", "state", initial_field=initial), None
+
+
+def batch_for(estimator, logs):
+    """Stack logs with the fields this estimator reads."""
+    return _batch(estimator, logs)[0]
 
 
 def estimate(estimator, logs):
-    """WindEstimate per log (a list); the logs are estimated as one batch."""
-    return estimator.estimate_batch(batch_for(estimator, logs))
+    """WindEstimate per log (a list); the logs are estimated as one batch.
+
+    A VT estimate records the state it actually read: diagnostics and config
+    ``state_used`` = 'true' | 'measured'.
+    """
+    batch, used = _batch(estimator, logs)
+    out = estimator.estimate_batch(batch)
+    if used is not None:
+        for est in out:
+            est.diagnostics["state_used"] = used
+            est.config = {**est.config, "state_used": used}
+    return out

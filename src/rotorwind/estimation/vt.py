@@ -46,6 +46,7 @@ from .nn_model import wind_jacobian
 COSTATES = ("literal", "leaky", "algebraic")
 METRICS = ("gradient", "gauss_newton")
 SOLVERS = ("sequential", "parallel", "auto")
+MISSING_TRUE_STATE = ("measured", "error")
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,7 @@ class VTConfig:
     window: int = 800  # samples in the parallel solver's sliding window
     tol: float = 1e-11  # m/s, sweep convergence on w
     use_true_state: bool = True  # paper: all states observable exactly for the VT
+    missing_true_state: str = "measured"  # log without truth: "measured" (logged) | "error"
     metric: str = "gauss_newton"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
     gauss_newton_gain: float = 20.0  # 1/(m s), kappa in lam' = kappa K^-1 G; assumed
 
@@ -72,7 +74,7 @@ class VTConfig:
         solver = str(C.get(cfg, "solver", prefix))
         if solver not in SOLVERS:
             raise ConfigError(prefix + "solver", f"unknown solver {solver!r}; one of {SOLVERS}")
-        metric = str(cfg.get("metric", "gradient"))
+        metric = str(cfg.get("metric", cls.metric))
         if metric not in METRICS:
             raise ConfigError(prefix + "metric", f"unknown metric {metric!r}; one of {METRICS}")
         return cls(
@@ -92,6 +94,7 @@ class VTConfig:
             window=int(C.number(cfg, "window_samples", prefix, lo=1)),
             tol=C.positive(cfg, "tol_mps", prefix),
             use_true_state=bool(C.get(cfg, "use_true_state", prefix)),
+            missing_true_state=_missing_true_state(cfg, prefix),
         )
 
     def recursion(self, dt: float) -> tuple[float, float]:
@@ -101,6 +104,16 @@ class VTConfig:
         if self.costate == "leaky":
             return math.exp(-dt / self.leak_time), dt
         return 0.0, self.algebraic_gain
+
+
+def _missing_true_state(cfg: dict, prefix: str) -> str:
+    """What the VT does on a log without the true state it is set to read."""
+    value = str(cfg.get("missing_true_state", VTConfig.missing_true_state))
+    if value not in MISSING_TRUE_STATE:
+        raise ConfigError(
+            prefix + "missing_true_state", f"unknown {value!r}; one of {MISSING_TRUE_STATE}"
+        )
+    return value
 
 
 def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
