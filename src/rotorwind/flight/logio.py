@@ -83,10 +83,11 @@ def read_log(
     except in time_s.  The sample rate 1/median(dt) must be >= ``min_rate_hz`` [Hz].
     Truth fields are None except ``wind_true`` when ug_mps, vg_mps, wg_mps are all present.
 
-    Raises LogFormatError (a ValueError) on any defect of the file; FileNotFoundError when
-    there is no file.
+    Raises LogFormatError (a ValueError) on any defect of the file, and when the path does
+    not exist, is a directory or cannot be read.
     """
     path = Path(path)
+    _check_readable(path)
     suffix = path.suffix.lower()
     required = required_columns(estimators)
     if suffix == ".npz":
@@ -104,6 +105,19 @@ def read_log(
     log = _build_log(path, suffix[1:], header, columns)
     log.meta.update(extra)
     return log
+
+
+def _check_readable(path: Path) -> None:
+    """A missing, directory or unreadable path -> one LogFormatError line, not an OSError."""
+    if not path.exists():
+        raise LogFormatError(f"{path}: no such file (the flight log to read)")
+    if path.is_dir():
+        raise LogFormatError(f"{path}: is a directory, expected a flight log file")
+    try:
+        with path.open("rb"):
+            pass
+    except OSError as exc:
+        raise LogFormatError(f"{path}: cannot be read ({exc.strerror or exc})") from exc
 
 
 def _check_header(header: list[str], required: list[str]) -> None:
@@ -150,6 +164,8 @@ def _read_csv(path: Path, required: list[str]) -> tuple[list[str], dict[str, np.
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         raise LogFormatError(f"{path}: not UTF-8 text ({exc})") from exc
+    except OSError as exc:
+        raise LogFormatError(f"{path}: cannot be read ({exc.strerror or exc})") from exc
     try:
         rows = [(i, row) for i, row in enumerate(_csv_rows(text), start=1) if row]
     except csv.Error as exc:
@@ -185,8 +201,6 @@ def _read_parquet(path: Path, required: list[str]) -> tuple[list[str], dict[str,
 
     try:
         table = pq.read_table(path)
-    except FileNotFoundError:
-        raise
     except (pa.ArrowException, OSError, ValueError) as exc:
         raise LogFormatError(f"{path}: not a readable Parquet file ({exc})") from exc
     header = [str(name) for name in table.column_names]

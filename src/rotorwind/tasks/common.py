@@ -31,16 +31,24 @@ def output_dir(default: str | os.PathLike | None = None) -> Path:
 
 
 def report_errors(fn):
-    """Turn the project's errors into one message and exit status 2 (traceback if verbose)."""
+    """Turn the project's errors, and file errors (a path that is missing, a directory or
+    unreadable), into one message and exit status 2 (traceback if verbose)."""
 
     @functools.wraps(fn)
     def wrapper(cfg):
         try:
             return fn(cfg)
-        except RotorwindError as exc:
+        except (RotorwindError, OSError) as exc:
             if cfg.get("verbose", False):
                 raise
-            print(f"error: {exc}", file=sys.stderr)
+            print(f"error: {_one_line(exc)}", file=sys.stderr)
             sys.exit(2)
 
     return wrapper
+
+
+def _one_line(exc: BaseException) -> str:
+    """The message on one line; an OSError as 'path: reason' (e.g. 'x.npz: Permission denied')."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    return str(exc)
