@@ -1,0 +1,1 @@
+"""The shipped surrogate networks (manifest.json + safetensors); data only, no code."""

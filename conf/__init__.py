@@ -1,0 +1,1 @@
+"""The shipped Hydra configs (pkg://rotorwind.conf); YAML only, no code."""
