@@ -2,7 +2,8 @@
 
 Same 6-DOF code as the simulator (`vehicle.dynamics.VehicleModel`); only the load model
 differs: coefficients come from a `CoefficientSet` (the exported networks by default) plus the
-stored constant rotary/control derivatives, instead of the analytic blade-element and shroud
+rotor's rate and control derivatives and reference-control correction, scheduled on each
+sample's airspeed (`surrogate.schedule`), instead of the analytic blade-element and shroud
 models.  Torch only (batched over any leading shape, float64, differentiable in w_e).
 """
 
@@ -12,6 +13,7 @@ import warnings
 
 import torch
 
+from ..surrogate.schedule import operating_schedule
 from ..vehicle.aero import flow, to_body, velocity_parameter
 from ..vehicle.coefficients import rotor_scales
 from ..vehicle.dynamics import VehicleModel
@@ -54,22 +56,36 @@ FORCE_OUTPUTS = (0, 1, 2)  # C_x, C_y, C_z of either group: all the specific for
 
 
 class NetworkLoads:
-    """Loads from zero-rate network coefficients + constant rotary and control derivatives."""
+    """Loads from zero-rate network coefficients plus the rotor's reference-control correction,
+    rate and control derivatives scheduled on each sample's airspeed (`surrogate.schedule`)."""
 
     force_only = True  # takes moments=False (VehicleModel.specific_force)
 
-    def __init__(self, params: VehicleParams, coefs, track_envelope: bool = True):
+    def __init__(self, params: VehicleParams, coefs, track_envelope: bool = True, schedule=None):
         self.params, self.coefs = params, coefs
         self.fs, self.ms = rotor_scales(params)
         self.envelope = EnvelopeCounter(coefs.box) if track_envelope else None
-        # Transposed once: rows of the stacked inputs times these give the 6 coefficients.
-        self.rot_rate = coefs.rotor_rate_derivatives.T.contiguous()
-        self.rot_ctrl = coefs.rotor_control_derivatives.T.contiguous()
+        if schedule is None:  # the level-trim schedule of this vehicle for these networks
+            schedule = operating_schedule(params, coefs.controls_ref.tolist())
+        self.schedule = schedule
         self.shr_rate = coefs.shroud_rate_derivatives.T.contiguous()
-        self.u_ref = coefs.controls_ref
-        cyclic = torch.zeros(4, dtype=torch.float64)
-        cyclic[:2] = self.u_ref[:2]  # (dA, dB) of the reference controls
-        self.cyclic_ref = cyclic @ self.rot_ctrl  # their linearised loads, (6,)
+
+    def _rotor(self, f, gamma, rates, ctrl, rows, want):
+        """The six rotor coefficients in body axes (only `rows` right when want is set)."""
+        a, c, d_rate, d_ctrl = self.schedule.terms(f.V, rows)
+        nn = self.coefs.rotor(f.alpha, gamma, want)
+        # At the sample's level trim the rotor is NN + Delta(V) at the trim controls u*(V);
+        # that trim's cyclic loads are fixed in body axes (the swash plate does not turn with
+        # the sideslip): `a` takes them out before the rotation by beta_h, `c` puts them back
+        # unrotated, and the control deviations' loads D_ctrl (u - u*) are body-fixed as well.
+        if len(rows) == 6:
+            flow_part = (nn + a).unbind(-1)
+        else:  # forces only: the moments are neither read nor rotated into the forces
+            zero = torch.zeros_like(a[..., 0])
+            flow_part = (*(nn[..., :3] + a).unbind(-1), zero, zero, zero)
+        rot = torch.stack(to_body(*flow_part, f)[: len(rows)], -1)
+        rot = rot + ((rates / self.params.rotor.omega).unsqueeze(-1) * d_rate).sum(-2)
+        return rot + (ctrl.unsqueeze(-1) * d_ctrl).sum(-2) + c
 
     def __call__(self, ur, vr, wr, p, q, r, dA, dB, dC, dP, moments: bool = True):
         """Body loads (X, Y, Z, L, M, N) and aux.  moments=False: only the forces are right
@@ -81,13 +97,10 @@ class NetworkLoads:
         gamma = f.V / vt
         rates = torch.stack(torch.broadcast_tensors(p, q, r), -1)
         ctrl = torch.stack(torch.broadcast_tensors(dA, dB, dC, dP), -1)
-        # The networks' output at the reference controls holds the reference cyclic's loads,
-        # which are fixed in body axes (the swash plate does not turn with the sideslip): take
-        # them out before rotating by beta_h and put the actual controls' loads back unrotated.
-        flow_part = self.coefs.rotor(f.alpha, gamma, want) - self.cyclic_ref
-        rot = torch.stack(to_body(*flow_part.unbind(-1), f), -1)
-        rot = rot + (rates / rp.omega) @ self.rot_rate + (ctrl - self.u_ref) @ self.rot_ctrl
-        rot = rot + self.cyclic_ref
+        rot = self._rotor(f, gamma, rates, ctrl, tuple(range(6)) if moments else want, want)
+        if not moments:
+            zero = torch.zeros_like(rot[..., :3])
+            rot = torch.cat([rot, zero], -1)
         cx, cy, cz, cl, cm, cn = rot.unbind(-1)
         mu2 = (ur * ur + vr * vr) / (vt * vt)
         li = solve_inflow(cz, 0.0, mu2, wr / vt, rp.vrs_min_inflow, rp.newton_iterations)
