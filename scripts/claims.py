@@ -9,7 +9,7 @@ import hydra
 from rotorwind.tasks.common import output_dir, report_errors
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="claims")
+@hydra.main(version_base=None, config_path="pkg://rotorwind.conf", config_name="claims")
 @report_errors
 def main(cfg):
     from rotorwind.evaluation.claims import run

@@ -9,7 +9,7 @@ import hydra
 from rotorwind.tasks.common import output_dir, report_errors, setup_torch
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="scheduled_ekf")
+@hydra.main(version_base=None, config_path="pkg://rotorwind.conf", config_name="scheduled_ekf")
 @report_errors
 def main(cfg):
     from rotorwind.evaluation.scheduled import compare

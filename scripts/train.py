@@ -20,7 +20,7 @@ from omegaconf import DictConfig
 from rotorwind.surrogate.train import train
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="train")
+@hydra.main(version_base="1.3", config_path="pkg://rotorwind.conf", config_name="train")
 def main(cfg: DictConfig) -> None:
     summary = train(cfg)
     rows = {k: v["max_err_pct"] for k, v in summary["coefficients"].items()}

@@ -17,7 +17,7 @@ from omegaconf import DictConfig
 from rotorwind.surrogate.verify import format_table, verify
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="verify")
+@hydra.main(version_base="1.3", config_path="pkg://rotorwind.conf", config_name="verify")
 def main(cfg: DictConfig) -> None:
     report = verify(cfg, run_dir=HydraConfig.get().runtime.output_dir)
     print(

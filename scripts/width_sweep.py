@@ -13,7 +13,7 @@ import hydra
 from rotorwind.tasks.common import report_errors
 
 
-@hydra.main(version_base=None, config_path="../conf", config_name="width_sweep")
+@hydra.main(version_base=None, config_path="pkg://rotorwind.conf", config_name="width_sweep")
 @report_errors
 def main(cfg):
     from rotorwind.surrogate.width_sweep import markdown, run
