@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
 from ..atomic import write_json
@@ -23,7 +22,7 @@ from ..estimation.factory import build_estimator, coefficient_set, estimate
 from ..estimation.figures import wind_figure
 from ..flight.run import Setup, fly, versions
 from ..flight.sensors import SensorNoise
-from ..paths import CONF_DIR
+from ..paths import load_group_option
 from ..vehicle.params import VehicleParams
 from .bounds import mean_wind_bound
 from .checks import paper_checks
@@ -34,11 +33,9 @@ ESTIMATORS = ("vt", "ekf")
 
 
 def case_config(name: str, seed, duration) -> dict:
-    path = CONF_DIR / "case" / f"{name}.yaml"
-    if not path.exists():
-        known = sorted(p.stem for p in (CONF_DIR / "case").glob("*.yaml"))
-        raise ConfigError("cases", f"unknown case {name!r}; available: {known}")
-    case = to_plain(OmegaConf.load(path))
+    # Hydra's search path of the running app: a user's DIR/case/NAME.yaml with
+    # hydra.searchpath=[file://DIR] is found as the shipped cases are
+    case = load_group_option("case", name, "cases")
     if seed is not None:
         case["seed"] = int(seed)
     if case["window_s"][1] is None:
