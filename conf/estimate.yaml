@@ -8,7 +8,6 @@ defaults:
 log: ???                  # path of a flight log (.npz, .csv, .parquet)
 checkpoints: null         # folder of exported networks; null = the shipped checkpoints/
 coefficients: networks    # networks | analytic (ablation: the analytic models, no surrogate error)
-progress: true
 verbose: false
 
 hydra:

@@ -12,7 +12,7 @@ from hydra import compose, initialize_config_dir
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rotorwind.errors import RotorwindError
+from rotorwind.errors import ConfigError, RotorwindError
 from rotorwind.flight.logio import write_table
 from rotorwind.flight.run import Setup, fly
 from rotorwind.paths import CONF_DIR
@@ -36,7 +36,8 @@ def base_log():
     return fly(Setup.from_config(cfg), progress=False).log
 
 
-def _cfg(log_path, estimator):
+def _cfg(log_path, estimator, *extra):
+    """The estimate config for a 0.4 s log: scored from t = 0 (the default 10 s is refused)."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
         return compose(
             "estimate",
@@ -44,8 +45,9 @@ def _cfg(log_path, estimator):
                 f"log={log_path}",
                 f"estimator={estimator}",
                 "coefficients=analytic",
-                "progress=false",
                 "sensors.vt_uses_true_state=false",
+                "score_from_s=0",
+                *extra,
             ],
         )
 
@@ -88,6 +90,7 @@ def test_damaged_logs(tmp_path_factory, base_log, kind, estimator, seed, fmt):
     try:
         write_table(log, path)
     except RotorwindError:
+        assert kind != "none", "an undamaged log must be written"
         return  # refused already when writing: fine
     if kind == "truncate" and fmt == "csv":
         text = path.read_text()
@@ -97,6 +100,7 @@ def test_damaged_logs(tmp_path_factory, base_log, kind, estimator, seed, fmt):
     try:
         result = estimate_task.run(_cfg(path, estimator), run_dir)
     except RotorwindError:
+        assert kind != "none", "an undamaged log must be estimated, not refused"
         assert not any(p.name.endswith(".tmp") for p in run_dir.iterdir())
         return
     assert np.isfinite(result["mean_est_mps"]).all()
@@ -121,3 +125,32 @@ def test_csv_and_parquet_give_the_npz_estimate(tmp_path, base_log, estimator):
         walls[fmt] = np.load(run_dir / "estimate.npz")["wind"]
     assert np.abs(walls["csv"] - walls["npz"]).max() < 1e-9
     assert np.abs(walls["parquet"] - walls["npz"]).max() < 1e-9
+
+
+def test_undamaged_log_is_estimated(tmp_path, base_log):
+    """The "none" corruption always runs, whatever hypothesis draws: both estimators finish,
+    and the VT obeys its rate bound |dw/dt| <= a_MAX from w(0) = 0."""
+    path = tmp_path / "log.csv"
+    write_table(base_log, path)
+    results = {}
+    for estimator in ("vt", "ekf"):
+        run_dir = tmp_path / estimator
+        run_dir.mkdir()
+        results[estimator] = estimate_task.run(_cfg(path, estimator), run_dir)
+        assert np.isfinite(results[estimator]["rmse_mps"]).all()
+        assert results[estimator]["score_window_s"][0] == 0.0
+    vt = np.array(results["vt"]["mean_est_mps"])
+    # |w(t)| <= a_MAX t => |mean over [0, T]| <= a_MAX T / 2 = 0.2 m/s (measured 0.187)
+    assert np.linalg.norm(vt) <= 1.0 * 0.4 / 2
+    # and it heads for the case-3 wind (+1, +1, -1): measured (0.126, 0.103, -0.093)
+    assert (np.sign(vt) == np.sign(results["vt"]["mean_true_mps"])).all()
+
+
+def test_score_window_past_the_log_is_refused(tmp_path, base_log):
+    """Issue 13.3: a 0.4 s log scored from 10 s is refused, naming the key (no silent fallback
+    to the whole record)."""
+    path = tmp_path / "log.npz"
+    base_log.save(path)
+    with pytest.raises(ConfigError, match="'score_from_s': 10.0 s is past the end of the log"):
+        estimate_task.run(_cfg(path, "ekf", "score_from_s=10"), tmp_path)
+    assert not (tmp_path / "estimate.npz").exists()

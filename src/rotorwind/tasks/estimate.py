@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import write_json
-from ..config import to_plain
+from ..config import number, to_plain
+from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
 from ..estimation.figures import wind_figure
 from ..flight.logio import read_log
@@ -15,10 +16,22 @@ from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
 
 
-def scores(t, est, truth, start: float) -> dict:
+def score_mask(t, start: float) -> np.ndarray:
+    """Samples with t >= start [s]; a log that ends before ``start`` is refused (ConfigError
+    naming score_from_s) rather than scored over another window than the one asked for."""
     keep = t >= start
     if not keep.any():
-        keep = np.ones_like(t, dtype=bool)
+        raise ConfigError(
+            "score_from_s",
+            f"{start} s is past the end of the log ({t[-1]:.3f} s); "
+            "set score_from_s below the log's duration (score_from_s=0 scores the whole record)",
+        )
+    return keep
+
+
+def scores(t, est, truth, start: float) -> dict:
+    """rmse [m/s] and mean estimate / truth [m/s] over t >= start [s] (the score window)."""
+    keep = score_mask(t, start)
     out = {
         "score_window_s": [float(t[keep][0]), float(t[keep][-1])],
         "mean_est_mps": est[keep].mean(0).tolist(),
@@ -38,6 +51,8 @@ def run(cfg, out_dir: Path) -> dict:
     sensors = SensorNoise.from_config(cfg["sensors"])
     name = cfg["estimator"].get("name")
     log = read_log(cfg["log"], estimators=(name,) if name in ("vt", "ekf") else ("vt", "ekf"))
+    start = number(cfg, "score_from_s", lo=0.0)
+    score_mask(log.t, start)  # refuse before the estimate runs
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
     estimator = build_estimator(cfg["estimator"], params, sensors, coefs)
     (est,) = estimate(estimator, log)
@@ -47,7 +62,7 @@ def run(cfg, out_dir: Path) -> dict:
         "estimator": est.estimator,
         "log": str(cfg["log"]),
         "wall_time_s": est.diagnostics["wall_time_s"],
-        **scores(est.t, est.wind, log.wind_true, float(cfg.get("score_from_s", 0.0))),
+        **scores(est.t, est.wind, log.wind_true, start),
         "diagnostics": est.diagnostics,
     }
     wind_figure(
