@@ -55,8 +55,10 @@ def load_group_option(group: str, name: str, key: str, search_path=None) -> dict
     """
     from hydra._internal.config_repository import ConfigRepository
     from hydra._internal.config_search_path_impl import ConfigSearchPathImpl
+    from hydra.core.plugins import Plugins
     from omegaconf import OmegaConf
 
+    Plugins.instance()  # registers the file://, pkg:// and structured:// sources (no-op in an app)
     csp = ConfigSearchPathImpl()
     for url in config_search_path() if search_path is None else search_path:
         csp.append(provider="rotorwind", path=url)
