@@ -16,10 +16,12 @@ def main(cfg):
 
     setup_torch(int(cfg.threads))
     r = bench(cfg, output_dir())
+    lo, hi = r["paper_ekf_over_vt"]
     print(
         f"simulation {r['sim_s']:.3f} s | VT {r['vt_s']:.3f} s | EKF {r['ekf_s']:.3f} s | "
-        f"EKF/VT {r['ekf_over_vt']:.1f} | batched VT {r['vt_batch_flight_steps_per_s']:.0f} "
-        f"flight-steps/s ({r['vt_batch_flights']} flights)"
+        f"EKF/VT {r['ekf_over_vt']:.1f} (paper {lo:g}-{hi:g}) | "
+        f"batched VT {r['vt_batch_flight_steps_per_s']:.0f} flight-steps/s "
+        f"({r['vt_batch_flights']} flights)"
     )
 
 

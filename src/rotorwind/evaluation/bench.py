@@ -42,6 +42,8 @@ def noisy_copies(log: FlightLog, sensors: SensorNoise, n: int, seed: int = 1) ->
 
 
 def bench(cfg, out_dir: Path) -> dict:
+    """Median wall times [s] of the simulation, VT and EKF on one flight, the batched VT's
+    flight-steps per second, and the EKF/VT ratio beside the paper's; writes bench.json."""
     cfg = to_plain(cfg)
     torch.set_num_threads(int(cfg.get("threads", 1)))
     repeats = int(cfg.get("repeats", 3))
@@ -65,15 +67,9 @@ def bench(cfg, out_dir: Path) -> dict:
         out["vt_batch_flights"] = n
         out["vt_batch_s"] = batch_s
         out["vt_batch_flight_steps_per_s"] = n * log.n / batch_s
-        out["train_s"] = None
-        if cfg.get("train"):
-            from ..surrogate.train import train
-
-            start = time.perf_counter()
-            train(cfg["train_cfg"])
-            out["train_s"] = time.perf_counter() - start
         bar.update(1)
     out["ekf_over_vt"] = out["ekf_s"] / out["vt_s"]
+    out["paper_ekf_over_vt"] = list(cfg["paper"]["timing"]["ekf_over_vt"])  # the paper's 2-3x
     out["flight_samples"] = log.n
     out["machine"] = {
         "cpu_count": os.cpu_count(),
