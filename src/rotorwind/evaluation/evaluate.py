@@ -20,6 +20,7 @@ from ..config import number, to_plain
 from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
 from ..estimation.figures import wind_figure
+from ..flight.cases import fit_to_duration
 from ..flight.run import Setup, fly, versions
 from ..flight.sensors import SensorNoise
 from ..paths import load_group_option
@@ -38,17 +39,7 @@ def case_config(name: str, seed, duration) -> dict:
     case = load_group_option("case", name, "cases")
     if seed is not None:
         case["seed"] = int(seed)
-    if case["window_s"][1] is None:
-        case["window_s"] = [case["window_s"][0], case["duration_s"]]
-    if duration is not None:
-        case["duration_s"] = float(duration)
-        w0, w1 = case["window_s"]
-        case["window_s"] = [min(w0, duration / 2), min(w1, duration)]
-        if case.get("step_time_s") is not None:
-            case["step_time_s"] = min(case["step_time_s"], duration / 4)
-            if "step" in case["wind"]:
-                case["wind"]["step"]["t0_s"] = case["step_time_s"]
-    return case
+    return fit_to_duration(case, duration)  # windows and step fitted, with a notice
 
 
 def _ekf_config(base: dict, case: dict, from_case: bool) -> dict:
