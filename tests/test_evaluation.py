@@ -41,6 +41,37 @@ def test_step_response_overshoot_and_settling():
     assert never["w_settle_time_s"] is None and never["w_overshoot_mps"] == 0.0
 
 
+def test_settling_needs_the_response_to_stay_in_the_band():
+    """Issue 13.3: an undamped oscillation that happens to end the record inside the band has
+    not settled, nor has a response that enters the band less than the hold time before the
+    end; a damped one settles at its last entry into the band."""
+    from rotorwind.evaluation.metrics import SETTLE_HOLD_S
+
+    t = np.arange(0, 20.0001, 0.01)
+    # the literal VT form's pattern: -1 - cos(2 pi (t - 5) / T), T chosen so that the record
+    # ends at a crossing of the final value -1 (inside the 5 cm/s band)
+    period = 15.0 / 7.25
+    osc = np.where(t < 5, 0.0, -1.0 - np.cos(2 * np.pi * (t - 5) / period))
+    assert abs(osc[-1] + 1.0) < 0.05  # ends inside the band ...
+    assert step_response(t, osc, 5.0, -1.0, 0.05)["w_settle_time_s"] is None  # ... not settled
+    # a ramp reaching the band (0.95) at t - 5 = 14.5 s, 0.5 s before the end: too late to tell
+    late = np.where(t < 5, 0.0, -np.clip((t - 5) * 0.95 / 14.5, 0.0, 1.0))
+    assert step_response(t, late, 5.0, -1.0, 0.05)["w_settle_time_s"] is None
+    # a ramp reaching it 1.5 s before the end (past the hold): settled at the entry,
+    # |-(t - 5) / 13 + 1| <= 0.05 from t - 5 = 0.95 * 13 = 12.35 s
+    ramp = np.where(t < 5, 0.0, -np.clip((t - 5) / 13.0, 0.0, 1.0))
+    assert SETTLE_HOLD_S <= 15.0 - 12.35
+    assert step_response(t, ramp, 5.0, -1.0, 0.05)["w_settle_time_s"] == pytest.approx(
+        12.35, abs=0.011
+    )
+    # a damped oscillation -1 - exp(-t/tau) cos(w t): settled after its last swing past 5 cm/s
+    tau, omega = 1.0, 2 * np.pi
+    damped = np.where(t < 5, 0.0, -1.0 - np.exp(-(t - 5) / tau) * np.cos(omega * (t - 5)))
+    settle = step_response(t, damped, 5.0, -1.0, 0.05)["w_settle_time_s"]
+    # the swing at 2.5 s (0.082 m/s) is still outside; the envelope is inside from ln 20 s
+    assert 2.5 < settle <= tau * np.log(1 / 0.05) + 0.01
+
+
 def test_final_window_mean_error():
     from rotorwind.evaluation.metrics import final_window
 

@@ -33,23 +33,38 @@ def error_stats(est: np.ndarray, truth: np.ndarray) -> dict:
     }
 
 
-def step_response(t: np.ndarray, est: np.ndarray, t_step: float, final: float, band: float) -> dict:
-    """Overshoot beyond the final value (in the step's direction) and settling time.
+# s, how long a response must stay in the band, up to the end of the record, to count as
+# settled; assumed: 5 leak times of the default VT (0.2 s) and longer than the ~0.4 s the
+# literal form's undamped oscillation spends inside a 5 cm/s band per swing (docs/vt_forms.json)
+SETTLE_HOLD_S = 1.0
 
-    est: (N,) one component; final: the true value after the step; band: |est - final| within
-    which the response counts as settled (from the settling time to the end).
+
+def step_response(
+    t: np.ndarray,
+    est: np.ndarray,
+    t_step: float,
+    final: float,
+    band: float,
+    hold: float = SETTLE_HOLD_S,
+) -> dict:
+    """Overshoot beyond the final value [m/s] (in the step's direction) and settling time [s].
+
+    est: (N,) one component; final: the true value after the step; band [m/s]. Settling is
+    the last entry into |est - final| <= band after which the response stays inside until the
+    end of the record, measured from t_step; the record must extend at least ``hold`` [s] past
+    it, otherwise the response is not settled (None): a response that ends the record inside
+    the band after leaving it again, or that enters it just before the end, has not settled.
     """
     after = t >= t_step
-    e = est[after]
-    direction = np.sign(final - est[after][0]) or 1.0
+    e, ta = est[after], t[after]
+    direction = np.sign(final - e[0]) or 1.0
     overshoot = float(max(0.0, np.max(direction * (e - final))))
     outside = np.flatnonzero(np.abs(e - final) > band)
-    if outside.size == 0:
-        settle = 0.0
-    elif outside[-1] == e.size - 1:
-        settle = None  # never settles within the record
+    first_in = 0 if outside.size == 0 else outside[-1] + 1
+    if first_in >= e.size or ta[-1] - ta[first_in] < hold - 1e-9:
+        settle = None  # never settles within the record (or not for long enough to tell)
     else:
-        settle = float(t[after][outside[-1] + 1] - t_step)
+        settle = float(ta[first_in] - t_step)
     return {"w_overshoot_mps": overshoot, "w_settle_time_s": settle}
 
 
