@@ -74,10 +74,11 @@ def still_flight():
 
 @pytest.fixture(scope="module")
 def gust_flight():
-    """Case 1 as shipped (1 m/s updraft at t = 5 s), shortened to 7 s with Case.with_duration."""
-    setup = Setup.from_config(config())
-    setup = dataclasses.replace(setup, case=setup.case.with_duration(7.0))
-    return fly(setup, progress=False)
+    """Case 1 as shipped (1 m/s updraft at t = 5 s), shortened to 7 s by its duration_s alone
+    (the window [0, null] follows the duration)."""
+    cfg = config()
+    cfg["case"]["duration_s"] = 7.0
+    return fly(Setup.from_config(cfg), progress=False)
 
 
 @pytest.fixture(scope="module")

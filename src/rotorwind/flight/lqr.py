@@ -5,6 +5,11 @@ make the 12-state Riccati problem unsolvable).  It therefore holds attitude and 
 weighted) and lets position and altitude drift.  The trim (x_ref, u_ref) stays the reference of
 dx in u = u_ref - Gamma dx; only Gamma is recomputed, at the current state and controls, when a
 state moves more than `threshold` of its reference value from the last linearisation point.
+
+With a flight plan (`flight.plan.PlanReference`) the reference itself moves: `set_time(t)`
+takes (x_ref, u_ref) from the plan's ramped trims before each evaluation of the law, and the same
+drift rule reschedules Gamma along the way (the plan moves the state, the state triggers the
+refresh). Without a plan `set_time` does nothing and the law is the paper's fixed-trim one.
 """
 
 from __future__ import annotations
@@ -57,8 +62,9 @@ def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.n
 class StabilityAugmentation:
     """u = u_ref - Gamma (x - x_ref) on the nine states u..r, Gamma rescheduled on drift."""
 
-    def __init__(self, model: VehicleModel, trim: Trim, cfg: LQRConfig):
+    def __init__(self, model: VehicleModel, trim: Trim, cfg: LQRConfig, reference=None):
         self.model, self.trim, self.cfg = model, trim, cfg
+        self.reference = reference  # None: fixed trim; else PlanReference (at(t) -> x, u)
         self.x_ref = np.asarray(trim.state[:N_REG])
         self.u_ref = np.asarray(trim.controls)
         vf = float(trim.aux["Vf"])
@@ -76,6 +82,11 @@ class StabilityAugmentation:
         self.gain = lqr_gain(self.A, self.B, self.Q, self.R)
         self.x_lin = np.asarray(x[:N_REG], dtype=float)
         self.refreshes += 1
+
+    def set_time(self, t: float) -> None:
+        """Move (x_ref, u_ref) to the plan's reference at t [s] (no-op without a plan)."""
+        if self.reference is not None:
+            self.x_ref, self.u_ref = self.reference.at(t)
 
     def closed_loop_eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.A - self.B @ self.gain)

@@ -18,6 +18,7 @@ from ..vehicle.trim import Trim, trim_level
 from .cases import Case
 from .log import FlightLog
 from .lqr import LQRConfig, StabilityAugmentation
+from .plan import PlanLimits, PlanReference, build_reference, check_rates, parse_plan
 from .sensors import SensorNoise
 from .simulate import SimConfig, SimResult, simulate
 from .wind import CompositeWind, DrydenTurbulence, build_wind
@@ -33,19 +34,29 @@ class Setup:
     sensors: SensorNoise
     case: Case
     raw: dict  # the plain config, recorded in the log's meta
+    plan: tuple | None = None  # parsed plan points (flight.plan.PlanPoint), None: level flight
+    plan_limits: PlanLimits | None = None
 
     @classmethod
     def from_config(cls, cfg) -> Setup:
         """cfg: mapping with keys vehicle, controller, sim, sensors, case (a Hydra config)."""
         cfg = to_plain(cfg)
         case = Case.from_config(cfg.get("case"))
+        sim = SimConfig.from_config(cfg.get("sim"))
+        plan = limits = None
+        if case.plan is not None:
+            plan = parse_plan(case.plan)
+            limits = PlanLimits.from_config((cfg.get("sim") or {}).get("plan"))
+            check_rates(plan, limits, sim.airspeed_range[1])
         return cls(
             params=VehicleParams.from_config(cfg.get("vehicle")),
             lqr=LQRConfig.from_config(cfg.get("controller"), case.speed),
-            sim=SimConfig.from_config(cfg.get("sim")),
+            sim=sim,
             sensors=SensorNoise.from_config(cfg.get("sensors")),
             case=case,
             raw={k: cfg.get(k) for k in ("vehicle", "controller", "sim", "sensors", "case")},
+            plan=plan,
+            plan_limits=limits,
         )
 
 
@@ -63,8 +74,28 @@ def initial_wind(case: Case) -> tuple:
     """The steady part of the wind at t = 0 (mean, step or sinusoid; no turbulence): the
     vehicle starts trimmed in it, so a mean wind does not start the flight with a transient."""
     steady = {k: v for k, v in case.wind.items() if k != "turbulence"}
-    w = build_wind(steady, case.speed, case.altitude).sample(np.zeros(1), None)
-    return tuple(float(v) for v in w[0])
+    wind = build_wind(steady, case.speed, case.altitude)
+    w = wind.sample(np.zeros(1), None)[0]
+    if wind.shear is not None:  # at the start altitude
+        w = w + np.asarray(wind.shear.at_altitude(case.altitude))
+    return tuple(float(v) for v in w)
+
+
+def plan_reference(setup: Setup, model: VehicleModel) -> PlanReference:
+    """The plan's trims, flown in the steady wind at t = 0 sheared to the reference altitude
+    (the controller knows the wind it starts in, as the level trim does, not later gusts)."""
+    case = setup.case
+    steady = {k: v for k, v in case.wind.items() if k not in ("turbulence", "shear")}
+    w0 = build_wind(steady, case.speed, case.altitude).sample(np.zeros(1), None)[0]
+    shear = build_wind({"shear": case.wind["shear"]} if "shear" in case.wind else {}, 1.0, 1.0)
+
+    def wind_at(alt):
+        s = shear.shear.at_altitude(alt) if shear.shear is not None else (0.0, 0.0, 0.0)
+        return tuple(float(a + b) for a, b in zip(w0, s, strict=True))
+
+    return build_reference(
+        model, setup.plan, setup.plan_limits, case.altitude, wind_at, setup.sim.airspeed_range[1]
+    )
 
 
 def left_limit_correction(wind, n_steps: int, dt: float) -> np.ndarray:
@@ -88,18 +119,25 @@ class Flight:
     trim: Trim
     sas: StabilityAugmentation
     result: SimResult
+    reference: PlanReference | None = None  # the flown plan, None for level flight
 
 
 def fly(setup: Setup, progress: bool = True) -> Flight:
     """Simulate the setup's case under the LQR and return the noisy flight log."""
     case, sim = setup.case, setup.sim
     model = VehicleModel(setup.params, AnalyticLoads(setup.params))
-    trim = trim_level(model, case.speed, case.altitude, wind=initial_wind(case))
-    sas = StabilityAugmentation(model, trim, setup.lqr)
+    ref = speed_at = None
+    if setup.plan is None:
+        trim = trim_level(model, case.speed, case.altitude, wind=initial_wind(case))
+    else:  # every trim of the plan first: a plan that cannot be flown stops here
+        ref = plan_reference(setup, model)
+        trim = ref.trims[0][0]
+        speed_at = lambda t: float(ref.command([t])[0, 0])  # noqa: E731
+    sas = StabilityAugmentation(model, trim, setup.lqr, reference=ref)
     wind_rng, sensor_rng = (
         np.random.default_rng(s) for s in np.random.SeedSequence(case.seed).spawn(2)
     )
-    wind = build_wind(case.wind, case.speed, case.altitude)
+    wind = build_wind(case.wind, case.speed, case.altitude, speed_at=speed_at)
     n_steps = round(case.duration / sim.dt)
     wind_half = wind.sample(np.arange(2 * n_steps + 1) * (sim.dt / 2), wind_rng)
     wind_left = wind_half[2::2] + left_limit_correction(wind, n_steps, sim.dt)
@@ -120,6 +158,7 @@ def fly(setup: Setup, progress: bool = True) -> Flight:
             sim,
             progress=lambda n: bar.update(n - bar.n) if n % 500 == 0 else None,
             wind_left=wind_left,
+            shear=None if wind.shear is None else wind.shear.at_altitude,
         )
     state_meas, accel_meas = setup.sensors.measure(result.state, result.accel, sensor_rng)
     meta = {
@@ -130,6 +169,8 @@ def fly(setup: Setup, progress: bool = True) -> Flight:
         "vehicle_digest": setup.params.digest(),
         "log_rate_hz": 1.0 / (sim.dt * sim.log_every),
     }
+    if ref is not None:
+        meta["plan"] = ref.as_meta()
     log = FlightLog(
         t=result.t,
         state=state_meas,
@@ -141,4 +182,4 @@ def fly(setup: Setup, progress: bool = True) -> Flight:
         wind_true=result.wind,
         meta=meta,
     )
-    return Flight(log.validate(), trim, sas, result)
+    return Flight(log.validate(), trim, sas, result, ref)

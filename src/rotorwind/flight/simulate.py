@@ -89,6 +89,24 @@ def _check_envelope(t, x, airspeed, cfg: SimConfig):
         _leave(t, x, reason)
 
 
+def _no_time(t):
+    return None
+
+
+def _no_shear(w, x):
+    return w
+
+
+def _sheared(shear):
+    """Stage wind = time-sampled wind + shear at the stage state's altitude (-z)."""
+
+    def local(w, x):
+        s = shear(-x[11])
+        return (w[0] + s[0], w[1] + s[1], w[2] + s[2])
+
+    return local
+
+
 @without_gc
 def simulate(
     model: VehicleModel,
@@ -99,6 +117,7 @@ def simulate(
     cfg: SimConfig,
     progress=None,
     wind_left=None,
+    shear=None,
 ) -> SimResult:
     """Integrate n_steps of RK4 of the closed loop x' = f(x, u_ref - Gamma dx, w) (Eq. 17).
 
@@ -107,6 +126,9 @@ def simulate(
     wind_half: (2 n_steps + 1, 3) NED wind every dt/2 (the stages at t, t + dt/2, t + dt).
     wind_left: optional (n_steps, 3) wind at the left limit of each step's end, for the last
     stage, so a step gust at t0 is not felt by the state at t0 (defaults to wind_half[2::2]).
+    shear: optional altitude-dependent wind, shear(altitude [m]) -> (3,) NED [m/s], added at
+    every stage at the stage state's altitude -z (the pre-sampled wind is a function of time only).
+    With a flight plan, sas.set_time(t) moves the reference to each stage's time.
     Logs every `cfg.log_every` steps, including t = 0.
     """
     start = time.perf_counter()
@@ -115,15 +137,19 @@ def simulate(
     ends = wind[2::2] if wind_left is None else [tuple(w) for w in np.asarray(wind_left).tolist()]
     x = tuple(float(v) for v in x0)
     law = sas.law
+    at = getattr(sas, "set_time", None) or _no_time  # a controller without a moving reference
+    local = _no_shear if shear is None else _sheared(shear)
     rows, aux_rows = [], []
     for n in range(n_steps + 1):
         t = n * dt
         _check_finite(t, x, cfg)
+        at(t)
         u = sas(x)  # may reschedule Gamma
-        k1, acc, aux = model.evaluate(x, u, wind[2 * n])
+        w1 = local(wind[2 * n], x)
+        k1, acc, aux = model.evaluate(x, u, w1)
         _check_envelope(t, x, aux["V"], cfg)
         if n % every == 0:
-            rows.append((t, x, k1, u, wind[2 * n], acc))
+            rows.append((t, x, k1, u, w1, acc))
             aux_rows.append(
                 (aux["v_R"], aux["k"], aux["gamma"], aux["alpha"], aux["V"], aux["power"])
             )
@@ -132,12 +158,14 @@ def simulate(
         if n == n_steps:
             break
         wm = wind[2 * n + 1]
+        at(t + dt / 2)
         x2 = _axpy(x, k1, dt / 2)
-        k2 = model.rhs(x2, law(x2), wm)
+        k2 = model.rhs(x2, law(x2), local(wm, x2))
         x3 = _axpy(x, k2, dt / 2)
-        k3 = model.rhs(x3, law(x3), wm)
+        k3 = model.rhs(x3, law(x3), local(wm, x3))
+        at(t + dt)
         x4 = _axpy(x, k3, dt)
-        k4 = model.rhs(x4, law(x4), ends[n])
+        k4 = model.rhs(x4, law(x4), local(ends[n], x4))
         x = tuple(
             a + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
             for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)

@@ -1,4 +1,5 @@
-"""Wind fields of the paper's five cases: steady, step, the Eq. (36) sinusoid, Dryden turbulence.
+"""Wind fields: the paper's steady, step, Eq. (36) sinusoid and Dryden turbulence, plus discrete
+1-cosine gusts, linear ramps and an altitude shear profile.
 
 Every component is a small frozen dataclass with
 
@@ -26,6 +27,19 @@ component is absent, an empty or null block means no wind at all):
       scale_m: [100.0, 100.0, 100.0]             #   scale lengths L per axis [m], > 0
     # turbulence: {intensity_mps: 0.2}           # or sigma_w only: sigma and L from the MIL
                                                  # low-altitude rules at the case altitude
+    one_minus_cosine:                            # discrete gust (a mapping or a list of them)
+      t0_s: 5.0                                  # [s] gust onset
+      length_m: 60.0                             # [m] flown distance the gust spans, > 0
+      amplitude_mps: [0.0, 0.0, -2.0]            # peak (u, v, w) [m/s]
+    ramp:                                        # linear ramp (a mapping or a list of them)
+      t0_s: 5.0                                  # [s] start: 0 before
+      t1_s: 15.0                                 # [s] end, > t0_s: delta_mps after
+      delta_mps: [2.0, 0.0, 0.0]                 # [m/s]
+    shear:                                       # wind varying with altitude h (not time)
+      ref_altitude_m: 100.0                      # h_ref [m], > 0
+      ref_mps: [3.0, 0.0, 0.0]                   # wind at h_ref [m/s]
+      exponent: 0.143                            # power law: ref (h / h_ref)^exponent, h >= 0; or
+    # gradient_per_s: [0.05, 0.0, 0.0]           # linear: ref + gradient (h - h_ref) [1/s]
 
 Every bad value (wrong type, NaN/inf, wrong list length, out of range, unknown key, both
 turbulence forms at once) raises `ConfigError` naming the full dotted key, e.g.
@@ -34,6 +48,23 @@ turbulence forms at once) raises `ConfigError` naming the full dotted key, e.g.
 Dryden turbulence is modelled as frozen turbulence convected past the vehicle at its airspeed V,
 with the longitudinal form on the north axis and the lateral/vertical form on east and down: this
 is exact for flight along north (the paper's cases fly level, and set sigma per inertial axis).
+A flight plan does not change this (documented approximation): the record is generated once, in
+inertial axes, at the case's initial speed. After a turn to east the north axis carries the
+longitudinal form while the flight's longitudinal axis is east; with equal sigma and L on the
+horizontal axes (cases 3 and the manoeuvre cases) the per-axis variance is still right and only
+the spectral shape of the two horizontal axes is exchanged (Phi_u against Phi_v, the same area).
+At another speed V' the time scale L/V is off by V/V' (a 30 -> 15 m/s deceleration: the true
+record would be twice as slow); the variance is unchanged.
+
+The 1-cosine gust spans `length_m` of flown distance; its duration is length_m / V with V the
+reference ground speed at t0_s (`speed_at(t0_s)` of `build_wind`: the case speed, or the plan's
+speed at t0_s), held constant across the gust:
+    w(t) = A/2 (1 - cos(2 pi (t - t0) / T)),  t0 <= t <= t0 + T,  T = length_m / V; 0 elsewhere.
+It is MIL-F-8785C's discrete gust (1 - cos(pi x / d_m)) / 2 rising over d_m = length_m / 2, with
+its mirror image falling back to zero over the second half.
+
+The shear is a function of altitude, not time: `CompositeWind.sample` leaves it out and the
+simulator adds `CompositeWind.shear.at_altitude(h)` at each RK4 stage's altitude.
 """
 
 from __future__ import annotations
@@ -163,6 +194,86 @@ class SinusoidWind:
         out[:, 1] = np.where(t > 0.0, av, 0.0)
         out[:, 2] = aw * s
         return out
+
+
+@dataclass(frozen=True)
+class OneMinusCosineGust:
+    """Discrete gust A/2 (1 - cos(2 pi (t - t0)/T)) on [t0, t0 + T], T = length_m / speed_mps."""
+
+    t0_s: float
+    length_m: float
+    amplitude: Vec3
+    speed_mps: float  # reference ground speed that maps the gust's length to its duration
+
+    def __post_init__(self):
+        for name in ("t0_s", "length_m", "speed_mps"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or (name != "t0_s" and value <= 0.0):
+                raise ValueError(f"OneMinusCosineGust.{name} must be finite (> 0), got {value!r}")
+        object.__setattr__(self, "amplitude", _vec3("OneMinusCosineGust.amplitude", self.amplitude))
+
+    @property
+    def duration_s(self) -> float:
+        """T = length / V [s]."""
+        return self.length_m / self.speed_mps
+
+    def sample(self, t: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """(len(t), 3) [m/s]; draws nothing from `rng`."""
+        t = _times(t)
+        phase = (t - self.t0_s) / self.duration_s
+        on = (phase >= 0.0) & (phase <= 1.0)
+        shape = np.where(on, 0.5 * (1.0 - np.cos(2.0 * math.pi * phase)), 0.0)
+        return shape[:, None] * np.asarray(self.amplitude)[None, :]
+
+
+@dataclass(frozen=True)
+class RampWind:
+    """Linear ramp: 0 before t0_s, delta (t - t0)/(t1 - t0) between, delta after t1_s [m/s]."""
+
+    t0_s: float
+    t1_s: float
+    delta: Vec3
+
+    def __post_init__(self):
+        if not (math.isfinite(self.t0_s) and math.isfinite(self.t1_s) and self.t1_s > self.t0_s):
+            raise ValueError(f"RampWind needs finite t0 < t1, got {self.t0_s!r}, {self.t1_s!r}")
+        object.__setattr__(self, "delta", _vec3("RampWind.delta", self.delta))
+
+    def sample(self, t: np.ndarray, rng: np.random.Generator | None = None) -> np.ndarray:
+        """(len(t), 3) [m/s]; draws nothing from `rng`."""
+        t = _times(t)
+        f = np.clip((t - self.t0_s) / (self.t1_s - self.t0_s), 0.0, 1.0)
+        return f[:, None] * np.asarray(self.delta)[None, :]
+
+
+@dataclass(frozen=True)
+class ShearWind:
+    """Wind against altitude h [m]: power law ref (max(h, 0)/h_ref)^exponent, or linear
+    ref + gradient (h - h_ref) when `gradient` is given (exponent then None)."""
+
+    ref_altitude_m: float
+    ref: Vec3
+    exponent: float | None = None
+    gradient: Vec3 | None = None
+
+    def __post_init__(self):
+        if not (math.isfinite(self.ref_altitude_m) and self.ref_altitude_m > 0.0):
+            raise ValueError(f"ShearWind.ref_altitude_m must be > 0, got {self.ref_altitude_m!r}")
+        object.__setattr__(self, "ref", _vec3("ShearWind.ref", self.ref))
+        if (self.exponent is None) == (self.gradient is None):
+            raise ValueError("ShearWind needs exactly one of exponent, gradient")
+        if self.gradient is not None:
+            object.__setattr__(self, "gradient", _vec3("ShearWind.gradient", self.gradient))
+        elif not math.isfinite(self.exponent):
+            raise ValueError(f"ShearWind.exponent must be finite, got {self.exponent!r}")
+
+    def at_altitude(self, h: float) -> Vec3:
+        """NED wind [m/s] at altitude h [m] (a float: called at every RK4 stage)."""
+        if self.gradient is not None:
+            dh = h - self.ref_altitude_m
+            return tuple(r + g * dh for r, g in zip(self.ref, self.gradient, strict=True))
+        f = (max(h, 0.0) / self.ref_altitude_m) ** self.exponent
+        return (self.ref[0] * f, self.ref[1] * f, self.ref[2] * f)
 
 
 # --------------------------------------------------------------------------- Dryden turbulence
@@ -359,9 +470,11 @@ class DrydenTurbulence:
 
 @dataclass(frozen=True)
 class CompositeWind:
-    """Sum of wind components; `sample` calls each part in order with the same Generator."""
+    """Sum of wind components; `sample` calls each part in order with the same Generator.
+    The shear (a function of altitude) is kept apart and added by the simulator."""
 
     parts: tuple = ()
+    shear: ShearWind | None = None  # altitude-dependent part, not in `sample` (see module doc)
 
     def __post_init__(self):
         object.__setattr__(self, "parts", tuple(self.parts))
@@ -388,7 +501,10 @@ class CompositeWind:
 # --------------------------------------------------------------------------- config
 
 
-_WIND_KEYS = ("mean_mps", "step", "sinusoid", "turbulence")
+_WIND_KEYS = ("mean_mps", "step", "sinusoid", "turbulence", "one_minus_cosine", "ramp", "shear")
+_GUST_KEYS = ("t0_s", "length_m", "amplitude_mps")
+_RAMP_KEYS = ("t0_s", "t1_s", "delta_mps")
+_SHEAR_KEYS = ("ref_altitude_m", "ref_mps", "exponent", "gradient_per_s")
 _STEP_KEYS = ("t0_s", "delta_mps")
 _SINUSOID_KEYS = ("period_s", "amplitude_mps")
 _TURBULENCE_KEYS = ("sigma_mps", "scale_m", "intensity_mps")
@@ -421,14 +537,70 @@ def _build_turbulence(
     return DrydenTurbulence(sigma, scale, airspeed_mps)
 
 
+def _listed(cfg: Any, name: str) -> list[tuple[str, Any]]:
+    """A mapping or a list of mappings as [(dotted name, mapping)]."""
+    if isinstance(cfg, list | tuple):
+        if not cfg:
+            raise ConfigError(name, "expected a mapping or a non-empty list of mappings")
+        return [(f"{name}[{i}]", item) for i, item in enumerate(cfg)]
+    return [(name, cfg)]
+
+
+def _build_gusts(cfg: Any, prefix: str, speed_at) -> list:
+    out = []
+    for name, item in _listed(cfg, prefix.rstrip(".")):
+        item, sub = _block(item, name, _GUST_KEYS), name + "."
+        t0 = C.number(item, "t0_s", sub)
+        speed = float(speed_at(t0))
+        if not speed > 0.0:
+            raise ConfigError(sub + "t0_s", f"the reference speed at t0 must be > 0, got {speed}")
+        out.append(
+            OneMinusCosineGust(
+                t0,
+                C.positive(item, "length_m", sub),
+                C.vector(item, "amplitude_mps", 3, sub),
+                speed,
+            )
+        )
+    return out
+
+
+def _build_ramps(cfg: Any, prefix: str) -> list:
+    out = []
+    for name, item in _listed(cfg, prefix.rstrip(".")):
+        item, sub = _block(item, name, _RAMP_KEYS), name + "."
+        t0, t1 = C.number(item, "t0_s", sub), C.number(item, "t1_s", sub)
+        if not t1 > t0:
+            raise ConfigError(sub + "t1_s", f"must exceed t0_s = {t0}, got {t1}")
+        out.append(RampWind(t0, t1, C.vector(item, "delta_mps", 3, sub)))
+    return out
+
+
+def _build_shear(cfg: Any, prefix: str) -> ShearWind:
+    cfg = _block(cfg, prefix.rstrip("."), _SHEAR_KEYS)
+    if ("exponent" in cfg) == ("gradient_per_s" in cfg):
+        raise ConfigError(prefix + "exponent", "give exactly one of exponent, gradient_per_s")
+    h_ref = C.positive(cfg, "ref_altitude_m", prefix)
+    ref = C.vector(cfg, "ref_mps", 3, prefix)
+    if "exponent" in cfg:
+        return ShearWind(h_ref, ref, exponent=C.number(cfg, "exponent", prefix, lo=0.0, hi=1.0))
+    return ShearWind(h_ref, ref, gradient=C.vector(cfg, "gradient_per_s", 3, prefix))
+
+
 def build_wind(
-    cfg: Mapping | None, airspeed_mps: float, altitude_m: float, prefix: str = "case.wind."
+    cfg: Mapping | None,
+    airspeed_mps: float,
+    altitude_m: float,
+    prefix: str = "case.wind.",
+    speed_at=None,
 ) -> CompositeWind:
     """CompositeWind from a case's wind block (schema in the module docstring).
 
     airspeed_mps [m/s] is the turbulence convection speed (floored, see DrydenTurbulence);
-    altitude_m [m] sets the MIL scales when turbulence gives only intensity_mps. Parts are in the
-    fixed order steady, step, sinusoid, turbulence. A DictConfig is accepted.
+    altitude_m [m] sets the MIL scales when turbulence gives only intensity_mps. speed_at(t) [m/s]
+    is the reference ground speed that sets a 1-cosine gust's duration (default: airspeed_mps).
+    Parts are in the fixed order steady, step, sinusoid, turbulence, gusts, ramps; the shear is
+    kept apart. A DictConfig is accepted.
     """
     cfg = C.to_plain(cfg)
     if cfg is None:
@@ -451,4 +623,10 @@ def build_wind(
         parts.append(
             _build_turbulence(cfg["turbulence"], prefix + "turbulence.", airspeed_mps, altitude_m)
         )
-    return CompositeWind(tuple(parts))
+    if "one_minus_cosine" in cfg:
+        speed_at = speed_at or (lambda t: airspeed_mps)
+        parts += _build_gusts(cfg["one_minus_cosine"], prefix + "one_minus_cosine.", speed_at)
+    if "ramp" in cfg:
+        parts += _build_ramps(cfg["ramp"], prefix + "ramp.")
+    shear = _build_shear(cfg["shear"], prefix + "shear.") if "shear" in cfg else None
+    return CompositeWind(tuple(parts), shear)
