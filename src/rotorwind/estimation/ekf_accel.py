@@ -1,0 +1,235 @@
+"""Accelerometer-aided wind filter (`ekf_accel`): the VT's measurement model in a Kalman filter.
+
+    z_n = g_NN(x_meas,n, u_n, w_n) + v_n,   R_n = sigma_a^2 I + J_x,n Sigma_x J_x,n^T
+
+z the measured body-axis specific force, x_meas the measured state (its sensor noise Sigma_x
+enters through J_x = dg/dx), w the NED wind, whose process model is one of
+`wind_process.MODELS` (random walk, integrated random walk, Gauss-Markov, Dryden).
+
+The filter is an iterated linearised Kalman filter: g, J_w = dg/dw and J_x are evaluated for
+all samples in one batched torch call (autograd) at a linearisation trajectory w_bar, the
+linear problem is filtered (numpy, `linear_gaussian`), and the next pass is linearised at this
+pass's estimate.  Pass 1 uses w_bar = 0.  Each pass's estimate at sample n depends only on the
+measurements up to n and on the previous pass's estimate up to n, so the result stays causal.
+The free constants of the wind model are fixed in the config or (``tune``) chosen by the
+innovation likelihood of the log (`likelihood_tuning`; that choice looks at the whole log).
+
+A sample with a non-finite input carries no measurement: the filter predicts through it and
+the covariance grows.  `WindEstimate.extra["wind_std"]` (N, 3) is the posterior std of each
+wind component [m/s].
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+
+from .. import config as C
+from ..errors import ConfigError, RotorwindError
+from ..gcpause import without_gc
+from ..vehicle.dynamics import attitude_trig, rotation_body_to_ned, wind_in_body
+from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
+from .likelihood_tuning import TuningConfig, tune
+from .linear_gaussian import kalman_filter, pseudo_measurements, rts_smoother, wind_moments
+from .wind_process import MODELS, Prior, discretise, parameter_names
+
+
+@dataclass(frozen=True)
+class AccelFilterConfig:
+    state_sigma: tuple  # 12 sensor stds of the measured state (Sigma_x = diag sigma^2)
+    accel_sigma: float = 0.05  # m/s^2
+    state_noise_in_R: bool = True
+    wind_model: str = "auto"  # one of MODELS, or auto: the likelihood picks among tuning.models
+    wind_params: dict = field(default_factory=dict)  # model -> parameters (natural units)
+    tune: bool = True
+    tuning: TuningConfig = field(default_factory=TuningConfig)
+    passes: int = 3
+    prior: Prior = field(default_factory=Prior)
+    airspeed_floor: float = 5.0  # m/s
+    chunk: int = 20000  # samples per batched linearisation call (memory)
+
+    @classmethod
+    def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> AccelFilterConfig:
+        cfg = C.to_plain(cfg)
+        wm = str(C.get(cfg, "wind_model", prefix))
+        if wm not in (*MODELS, "auto"):
+            raise ConfigError(prefix + "wind_model", f"unknown {wm!r}; one of {MODELS} or auto")
+        raw = C.get(cfg, "wind_params", prefix)
+        params = {
+            m: C.vector(raw, m, len(parameter_names(m)), prefix + "wind_params.", lo=0.0,
+                        strict_lo=True)
+            for m in MODELS
+            if m in raw or m == wm
+        }
+        tune_on = C.get(cfg, "tune", prefix)
+        if not isinstance(tune_on, bool):
+            raise ConfigError(prefix + "tune", f"expected true or false, got {tune_on!r}")
+        if wm == "auto" and not tune_on:
+            raise ConfigError(prefix + "wind_model", "auto needs tune: true (the likelihood picks)")
+        tcfg = dict(C.get(cfg, "tuning", prefix))
+        if wm != "auto":
+            tcfg["models"] = [wm]
+        tcfg["start"] = {m: list(params.get(m, ())) for m in tcfg["models"]}
+        for m in tcfg["models"]:
+            if m not in params:
+                raise ConfigError(prefix + f"wind_params.{m}", "missing (the tuning starts there)")
+        flag = C.get(cfg, "state_noise_in_R", prefix)
+        if not isinstance(flag, bool):
+            raise ConfigError(prefix + "state_noise_in_R", f"expected true or false, got {flag!r}")
+        return cls(
+            state_sigma=tuple(float(s) for s in state_sigma),
+            accel_sigma=C.positive(cfg, "accel_sigma_mps2", prefix),
+            state_noise_in_R=flag,
+            wind_model=wm,
+            wind_params=params,
+            tune=tune_on,
+            tuning=TuningConfig.from_config(tcfg, prefix + "tuning."),
+            passes=int(C.number(cfg, "linearisation_passes", prefix, lo=1)),
+            prior=Prior(
+                C.positive(cfg, "initial_wind_sigma_mps", prefix),
+                C.positive(cfg, "initial_wind_rate_sigma_mps2", prefix),
+            ),
+            airspeed_floor=C.positive(cfg, "airspeed_floor_mps", prefix),
+        )
+
+
+def linearise(model, x, u, w, chunk: int = 20000):
+    """g (N,3), J_w = dg/dw (N,3,3), J_x = dg/dx (N,3,12) at (x, u, w) [numpy], in chunks:
+    three batched reverse passes each (a sample's output depends on its own inputs only)."""
+    out = []
+    for i in range(0, len(x), chunk):
+        sl = slice(i, i + chunk)
+        with torch.enable_grad():
+            xx = x[sl].detach().clone().requires_grad_(True)
+            ww = w[sl].detach().clone().requires_grad_(True)
+            g = model.specific_force(xx, u[sl], ww)
+            rows = [
+                torch.autograd.grad(g[:, k].sum(), [xx, ww], retain_graph=k < 2)
+                for k in range(3)
+            ]
+        Jx = torch.stack([r[0] for r in rows], 1)
+        Jw = torch.stack([r[1] for r in rows], 1)
+        out.append((g.detach().numpy(), Jw.numpy(), Jx.numpy()))
+    return tuple(np.concatenate([o[k] for o in out]) for k in range(3))
+
+
+def airspeed(x: np.ndarray, w: np.ndarray, ok: np.ndarray, floor: float) -> float:
+    """Median airspeed |v_body - R_bi w| [m/s] over the measured samples, floored (the Dryden
+    time scale tau = L / V)."""
+    xt = torch.as_tensor(x[ok])
+    R = rotation_body_to_ned(attitude_trig(xt[:, 3], xt[:, 4], xt[:, 5]))
+    wt = torch.as_tensor(w[ok])
+    wb = wind_in_body(R, wt[:, 0], wt[:, 1], wt[:, 2])
+    rel = torch.stack([xt[:, k] - wb[k] for k in range(3)], -1)
+    speed = float(torch.median(rel.norm(dim=-1))) if len(xt) else floor
+    return max(speed, floor)
+
+
+class AccelKalmanFilter:
+    """`ekf_accel`: the iterated accelerometer-aided wind filter (causal)."""
+
+    name = "ekf_accel"
+    smooth = False
+
+    def __init__(self, model, cfg: AccelFilterConfig):
+        if cfg.state_noise_in_R and any(s < 0 for s in cfg.state_sigma):
+            raise ConfigError("sensors", "state sigmas must be >= 0")
+        self.model, self.cfg = model, cfg
+        self.sigma_x2 = np.square(np.asarray(cfg.state_sigma))
+
+    # -- one flight ----------------------------------------------------------------------------
+    def _measurements(self, lin, z, w_bar, ok, block):
+        g, Jw, Jx = lin
+        R = np.broadcast_to(self.cfg.accel_sigma**2 * np.eye(3), Jw.shape).copy()
+        if self.cfg.state_noise_in_R:
+            R += (Jx * self.sigma_x2) @ np.swapaxes(Jx, -1, -2)
+        ok = ok & np.isfinite(g).all(-1) & np.isfinite(Jw).all((-1, -2))
+        resid = np.where(ok[:, None], z - g, 0.0)
+        Jw = np.where(ok[:, None, None], Jw, np.eye(3))
+        R = np.where(ok[:, None, None], R, np.eye(3))
+        return pseudo_measurements(Jw, resid, R, w_bar, ok, block)
+
+    def _choose(self, lin, z, w_bar, ok, dt, V):
+        """(model, theta, tuning table or None): fixed constants or the likelihood's choice."""
+        cfg = self.cfg
+        if not cfg.tune:
+            return cfg.wind_model, np.asarray(cfg.wind_params[cfg.wind_model]), None
+        block = cfg.tuning.block
+        pm = self._measurements(lin, z, w_bar, ok, block)
+        model, theta, table = tune(pm, dt * block, V, cfg.prior, cfg.tuning)
+        return model, theta, table
+
+    def _estimate(self, disc, pm):
+        fr = kalman_filter(disc, pm)
+        if self.smooth:
+            xs, Ps = rts_smoother(disc, fr)
+            w, cov = wind_moments(disc, xs, Ps)
+        else:
+            w, cov = wind_moments(disc, fr.xf, fr.Pf)
+        return w, cov, float(fr.loglik[0])
+
+    def estimate_one(self, x, u, z, ok, dt):
+        """Wind (N,3), covariance (N,3,3) and diagnostics of one flight (numpy inputs)."""
+        cfg = self.cfg
+        N = len(z)
+        xt, ut = torch.as_tensor(x), torch.as_tensor(u)
+        w_bar = np.zeros((N, 3))
+        changes, table, chosen = [], None, None
+        for p in range(cfg.passes):
+            lin = linearise(self.model, xt, ut, torch.as_tensor(w_bar), cfg.chunk)
+            if p == 0:
+                V = airspeed(x, w_bar, ok, cfg.airspeed_floor)
+                chosen = self._choose(lin, z, w_bar, ok, dt, V)
+                model, theta, table = chosen
+                disc = discretise(model, theta[None], dt, V, cfg.prior)
+            pm = self._measurements(lin, z, w_bar, ok, 1)
+            w, cov, ll = self._estimate(disc, pm)
+            if not np.isfinite(w).all():
+                raise RotorwindError(f"{self.name.upper()}: non-finite wind estimate (pass {p + 1})")
+            changes.append(float(np.abs(w - w_bar).max()))
+            w_bar = w
+        info = {
+            "wind_model": model,
+            "wind_params": dict(zip(parameter_names(model), theta.tolist(), strict=True)),
+            "loglik_full_rate": ll,
+            "airspeed_mps": V,
+            "pass_change_mps": changes,
+            "tuning": table,
+        }
+        return w, cov, info
+
+    @without_gc
+    def estimate_batch(self, b: Batch) -> list[WindEstimate]:
+        start = time.perf_counter()
+        env = envelope_counter(self.model)
+        x = hold_last(b.state, b.valid).numpy()
+        u = hold_last(b.controls, b.valid).numpy()
+        z = torch.nan_to_num(b.meas).numpy()
+        valid = b.valid.numpy()
+        winds, extras, per = [], [], []
+        for i in range(len(valid)):
+            w, cov, info = self.estimate_one(x[i], u[i], z[i], valid[i], b.dt)
+            winds.append(w)
+            std = np.sqrt(np.maximum(np.diagonal(cov, axis1=-2, axis2=-1), 0.0))
+            extras.append({"wind_std": std})
+            per.append(info)
+        return finish(
+            self.name,
+            b,
+            np.stack(winds),
+            time.perf_counter() - start,
+            env,
+            _plain_config(self.cfg),
+            per,
+            {},
+            extras,
+        )
+
+
+def _plain_config(cfg: AccelFilterConfig) -> dict:
+    out = asdict(cfg)
+    out["wind_params"] = {k: list(v) for k, v in cfg.wind_params.items()}
+    return out

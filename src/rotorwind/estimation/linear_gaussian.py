@@ -1,0 +1,235 @@
+"""Kalman filter, Rauch-Tung-Striebel smoother and innovation likelihood of the linearised
+wind problem (numpy; the small-matrix recursion, batched over K parameter candidates).
+
+The accelerometer model linearised at a trajectory w_bar,
+    z_n = g(x_n, u_n, w_bar_n) + J_n (w_n - w_bar_n) + v_n,   v_n ~ N(0, R_n),
+is the linear measurement y_n = z_n - g_n + J_n w_bar_n = J_n w_n + v_n.  Its information about
+w_n, Lam_n = J^T R^-1 J and eta_n = J^T R^-1 y_n, is summed over blocks of `block` samples
+(block = 1: each sample; > 1: the wind taken constant over the block, used by the tuning) and
+turned into a pseudo-measurement of the wind, m_b = Lam_b^-1 eta_b with covariance Lam_b^-1.
+With J_n invertible that is the same measurement (m_n = J_n^-1 y_n), so the filter sees
+m_b = C s_b + noise with a constant C and no 3 x 3 Jacobian in its loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .scan import prefix_scan
+from .wind_process import Discrete
+
+LOG_2PI = float(np.log(2.0 * np.pi))
+_MAX_COND = 1e12  # a block whose information is this ill-conditioned carries no measurement
+
+
+@dataclass
+class PseudoMeasurements:
+    """Wind pseudo-measurements of M blocks: m (M, 3) [m/s], R (M, 3, 3), ok (M,) bool."""
+
+    m: np.ndarray
+    R: np.ndarray
+    ok: np.ndarray
+    block: int
+
+
+def pseudo_measurements(J, resid, Rn, w_bar, ok, block: int = 1) -> PseudoMeasurements:
+    """From J (N,3,3), residual z - g (N,3), R_n (N,3,3), w_bar (N,3), ok (N,) (see module)."""
+    N = len(resid)
+    Rinv = np.linalg.inv(Rn)
+    JtRi = np.swapaxes(J, -1, -2) @ Rinv
+    y = resid + np.einsum("nij,nj->ni", J, w_bar)
+    lam = JtRi @ J * ok[:, None, None]
+    eta = np.einsum("nij,nj->ni", JtRi, y) * ok[:, None]
+    M = -(-N // block)
+    pad = M * block - N
+    if pad:
+        lam = np.concatenate([lam, np.zeros((pad, 3, 3))])
+        eta = np.concatenate([eta, np.zeros((pad, 3))])
+    lam = lam.reshape(M, block, 3, 3).sum(1)
+    eta = eta.reshape(M, block, 3).sum(1)
+    good = np.linalg.cond(lam) < _MAX_COND
+    lam_safe = np.where(good[:, None, None], lam, np.eye(3))
+    R = np.linalg.inv(lam_safe)
+    m = np.einsum("nij,nj->ni", R, eta)
+    return PseudoMeasurements(m, R, good, block)
+
+
+def _T(a):
+    return np.swapaxes(a, -1, -2)
+
+
+def _sym(a):
+    return 0.5 * (a + _T(a))
+
+
+@dataclass
+class FilterResult:
+    """Filtered (xf, Pf) and predicted (xp, Pp) states of K candidates, (M, K, n[, n]);
+    innovations e (M, K, 3), their covariance S (M, K, 3, 3), loglik (K,)."""
+
+    xf: np.ndarray
+    Pf: np.ndarray
+    xp: np.ndarray
+    Pp: np.ndarray
+    e: np.ndarray
+    S: np.ndarray
+    loglik: np.ndarray
+
+
+def _finish(model: Discrete, pm: PseudoMeasurements, xf, Pf) -> FilterResult:
+    """Predictions, innovations and likelihood from the filtered states (all vectorised)."""
+    F, Q, C = model.F, model.Q, model.C
+    xp = np.concatenate([np.zeros_like(xf[:1]), (F @ xf[:-1, ..., None])[..., 0]])
+    Pp = np.concatenate([np.broadcast_to(model.P0, Pf[:1].shape), F @ Pf[:-1] @ _T(F) + Q])
+    e = pm.m[:, None] - (C @ xp[..., None])[..., 0]
+    S = C @ Pp @ _T(C) + pm.R[:, None]
+    return FilterResult(xf, Pf, xp, Pp, e, S, innovation_loglik(e, S, pm.ok))
+
+
+def kalman_filter_sequential(model: Discrete, pm: PseudoMeasurements) -> FilterResult:
+    """The Kalman filter step by step (the reference of `kalman_filter`); s_0|-1 ~ N(0, P0)."""
+    F, Q, C = model.F, model.Q, model.C
+    K, n = F.shape[0], F.shape[-1]
+    M = len(pm.m)
+    xf, Pf = np.zeros((M, K, n)), np.zeros((M, K, n, n))
+    x, P = np.zeros((K, n, 1)), model.P0.copy()
+    Ft, Ct = _T(F).copy(), _T(C).copy()
+    m, R = pm.m[..., None], pm.R
+    ok = pm.ok.tolist()
+    for k in range(M):
+        if k:
+            x = F @ x
+            P = F @ P @ Ft + Q
+        if ok[k]:
+            PCt = P @ Ct
+            G = PCt @ np.linalg.inv(C @ PCt + R[k])
+            x = x + G @ (m[k] - C @ x)
+            P = P - G @ _T(PCt)
+            if k % 16 == 0:  # keep P symmetric against round-off
+                P = _sym(P)
+        xf[k], Pf[k] = x[..., 0], P
+    return _finish(model, pm, xf, Pf)
+
+
+def _filter_op(a, b):
+    """(A, b, C, eta, J) of a (earlier) then b (later): Sarkka & Garcia-Fernandez 2021, Lemma 8."""
+    Ai, bi, Ci, ei, Ji = a
+    Aj, bj, Cj, ej, Jj = b
+    n = Ai.shape[-1]
+    Y = np.eye(n) + Jj @ Ci  # (I + C_i J_j)^T
+    rhs = np.concatenate([_T(Aj), (ej - (Jj @ bi[..., None])[..., 0])[..., None], Jj @ Ai], -1)
+    Z = np.linalg.solve(Y, rhs)
+    AjM = _T(Z[..., :n])  # A_j (I + C_i J_j)^-1
+    AiT = _T(Ai)
+    return (
+        AjM @ Ai,
+        (AjM @ (bi + (Ci @ ej[..., None])[..., 0])[..., None])[..., 0] + bj,
+        AjM @ Ci @ _T(Aj) + Cj,
+        (AiT @ Z[..., n : n + 1])[..., 0] + ei,
+        AiT @ Z[..., n + 1 :] + Ji,
+    )
+
+
+def _filter_identity(n, K):
+    def make(shape):
+        return (
+            np.broadcast_to(np.eye(n), (*shape, K, n, n)).copy(),
+            np.zeros((*shape, K, n)),
+            np.zeros((*shape, K, n, n)),
+            np.zeros((*shape, K, n)),
+            np.zeros((*shape, K, n, n)),
+        )
+
+    return make
+
+
+def kalman_filter(model: Discrete, pm: PseudoMeasurements) -> FilterResult:
+    """The Kalman filter as a parallel prefix scan (same result as the sequential one)."""
+    F, Q, C = model.F, model.Q, model.C
+    K, n = F.shape[0], F.shape[-1]
+    M = len(pm.m)
+    ok = pm.ok[:, None, None, None]
+    # Prior of each step: P0 at the first, Q (from a known previous state) after.
+    Pm = np.concatenate([model.P0[None], np.broadcast_to(Q, (M - 1, K, n, n))])
+    Fk = np.concatenate([np.zeros((1, K, n, n)), np.broadcast_to(F, (M - 1, K, n, n))])
+    H = np.broadcast_to(C, (M, K, 3, n))
+    S = H @ Pm @ _T(H) + pm.R[:, None]
+    Sinv_H = np.linalg.solve(S, H)  # S^-1 H
+    G = Pm @ _T(Sinv_H)  # gain
+    IKH = np.eye(n) - G @ H
+    y = pm.m[:, None, :, None]
+    A = np.where(ok, IKH @ Fk, Fk)
+    b = np.where(ok[..., 0], (G @ y)[..., 0], 0.0)
+    Cm = np.where(ok, _sym(IKH @ Pm), Pm)
+    FtHt = _T(Fk) @ _T(H)
+    eta = np.where(ok[..., 0], (FtHt @ np.linalg.solve(S, y))[..., 0], 0.0)
+    J = np.where(ok, FtHt @ Sinv_H @ Fk, 0.0)
+    _, xf, Pf, _, _ = prefix_scan((A, b, Cm, eta, J), _filter_op, _filter_identity(n, K))
+    return _finish(model, pm, xf, _sym(Pf))
+
+
+def innovation_loglik(e, S, ok) -> np.ndarray:
+    """sum_k log N(e_k; 0, S_k) over the measured blocks, (K,) (prediction-error decomposition)."""
+    sel = np.flatnonzero(ok)
+    e, S = e[sel], S[sel]
+    _, logdet = np.linalg.slogdet(S)
+    quad = np.einsum("mki,mki->mk", e, np.linalg.solve(S, e[..., None])[..., 0])
+    return -0.5 * (quad + logdet + 3 * LOG_2PI).sum(0)
+
+
+def _smoother_elements(model: Discrete, fr: FilterResult):
+    """(E, g, L) of each step: the backward kernel p(s_k | s_k+1, y_0..k)."""
+    E = _T(np.linalg.solve(fr.Pp[1:], model.F @ fr.Pf[:-1]))  # Pf F^T Pp+^-1
+    g = fr.xf[:-1] - (E @ fr.xp[1:, ..., None])[..., 0]
+    L = _sym(fr.Pf[:-1] - E @ fr.Pp[1:] @ _T(E))
+    zero = np.zeros_like(E[:1])
+    return (
+        np.concatenate([E, zero]),
+        np.concatenate([g, fr.xf[-1:]]),
+        np.concatenate([L, fr.Pf[-1:]]),
+    )
+
+
+def _smoother_op(acc, new):
+    """Suffix combination: acc holds the later steps, new is the earlier one."""
+    Ej, gj, Lj = acc
+    Ei, gi, Li = new
+    return (Ei @ Ej, (Ei @ gj[..., None])[..., 0] + gi, Ei @ Lj @ _T(Ei) + Li)
+
+
+def _smoother_identity(n, K):
+    def make(shape):
+        return (
+            np.broadcast_to(np.eye(n), (*shape, K, n, n)).copy(),
+            np.zeros((*shape, K, n)),
+            np.zeros((*shape, K, n, n)),
+        )
+
+    return make
+
+
+def rts_smoother(model: Discrete, fr: FilterResult):
+    """Fixed-interval Rauch-Tung-Striebel smoother as a suffix scan: xs (M, K, n), Ps."""
+    E, g, L = _smoother_elements(model, fr)
+    n, K = E.shape[-1], E.shape[1]
+    _, xs, Ps = prefix_scan((E[::-1], g[::-1], L[::-1]), _smoother_op, _smoother_identity(n, K))
+    return xs[::-1], _sym(Ps[::-1])
+
+
+def rts_smoother_sequential(model: Discrete, fr: FilterResult):
+    """The RTS recursion step by step (the reference of `rts_smoother`)."""
+    F = model.F
+    xs, Ps = fr.xf.copy(), fr.Pf.copy()
+    for k in range(len(xs) - 2, -1, -1):
+        G = _T(np.linalg.solve(fr.Pp[k + 1], F @ fr.Pf[k]))
+        xs[k] = fr.xf[k] + (G @ (xs[k + 1] - fr.xp[k + 1])[..., None])[..., 0]
+        Ps[k] = _sym(fr.Pf[k] + G @ (Ps[k + 1] - fr.Pp[k + 1]) @ _T(G))
+    return xs, Ps
+
+
+def wind_moments(model: Discrete, x: np.ndarray, P: np.ndarray, cand: int = 0):
+    """Wind (M, 3) and its covariance (M, 3, 3) of candidate `cand` from states x, P."""
+    C = model.C[cand]
+    return x[:, cand] @ C.T, C @ P[:, cand] @ C.T
