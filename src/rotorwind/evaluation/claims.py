@@ -11,22 +11,58 @@ import yaml
 from ..atomic import write_json, write_text
 from ..errors import ConfigError, RotorwindError
 from ..flight.figures import plt, save_figure
+from ..paths import CONF_DIR
 
 CLAIMS = {"amax": "vt.a_max_mps2", "refresh": "ekf.refresh_threshold"}
 
 
 def load_sweep(sweep_dir: Path, key: str) -> list[tuple[float, dict]]:
     """(swept value, results.json) per job, sorted by value; the value read from the job's
-    recorded Hydra overrides."""
+    recorded Hydra overrides, and the paper's numbers of the job's config (the shipped
+    conf/paper/numbers.yaml when the job recorded none) added as results["paper"]."""
     runs = []
     for res in sorted(Path(sweep_dir).glob("*/results.json")):
-        overrides = yaml.safe_load((res.parent / ".hydra" / "overrides.yaml").read_text())
+        hydra_dir = res.parent / ".hydra"
+        overrides = yaml.safe_load((hydra_dir / "overrides.yaml").read_text())
         values = [o.split("=", 1)[1] for o in overrides if o.split("=", 1)[0] == key]
         if values:
-            runs.append((float(values[0]), json.loads(res.read_text())))
+            results = json.loads(res.read_text())
+            results.setdefault("paper", _job_paper_numbers(hydra_dir))
+            runs.append((float(values[0]), results))
     if not runs:
         raise RotorwindError(f"no job of {sweep_dir} overrides {key}")
     return sorted(runs, key=lambda r: r[0])
+
+
+def _job_paper_numbers(hydra_dir: Path) -> dict:
+    config = hydra_dir / "config.yaml"
+    job = yaml.safe_load(config.read_text()) if config.exists() else {}
+    if isinstance(job, dict) and isinstance(job.get("paper"), dict):
+        return job["paper"]
+    return yaml.safe_load((CONF_DIR / "paper" / "numbers.yaml").read_text())
+
+
+def convergence_bar(case: str, entry: dict, paper: dict) -> list[float] | None:
+    """Per-component bar [m/s] on the final-window mean error inside which the EKF counts as
+    converged: the paper's own EKF accuracy on that case (case 3: its mean-error bar, 0.06 m/s;
+    case 4: 5 % of each component's peak |truth|); None for a case without a bar."""
+    if case == "case3":
+        return [float(paper["case3"]["mean_err_mps"]["ekf"])] * 3
+    if case == "case4":
+        pct = float(paper["case4"]["max_err_pct_of_peak"]["ekf"])
+        return [pct / 100.0 * p for p in entry["peak_abs_true_mps"]]
+    return None
+
+
+def converged(case: str, entry: dict, paper: dict) -> bool | None:
+    """The paper's "convergence of the procedure": the final-window mean error of every
+    component within `convergence_bar` (and every rmse finite); None without a bar."""
+    bar = convergence_bar(case, entry, paper)
+    final = entry.get("final_mean_err_mps")
+    if bar is None or final is None:
+        return None
+    finite = bool(np.all(np.isfinite(entry["rmse_mps"])) and np.all(np.isfinite(final)))
+    return finite and all(abs(e) <= b for e, b in zip(final, bar, strict=True))
 
 
 def amax_rows(runs) -> list[dict]:
@@ -64,7 +100,9 @@ def refresh_rows(runs) -> list[dict]:
                 "rmse_mps": e["rmse_mps"],
                 "max_abs_err_mps": e["max_abs_err_mps"],
                 "final_mean_err_mps": e.get("final_mean_err_mps"),
-                "converged": bool(np.all(np.isfinite(e["rmse_mps"])) and max(e["rmse_mps"]) < 1.0),
+                "final_window_s": e.get("final_window_s"),
+                "converged_bar_mps": convergence_bar(name, e, res["paper"]),
+                "converged": converged(name, e, res["paper"]),
             }
         rows.append(row)
     return rows
@@ -96,21 +134,41 @@ def amax_table(rows) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _final_label(rows, case: str) -> str:
+    """'last 5 s' from the jobs' own final window (results.json final_window_s)."""
+    window = rows[0][case].get("final_window_s") if rows else None
+    if not window:
+        return "final window"
+    return f"last {round(window[1] - window[0], 2):g} s"
+
+
+def _yes_no(value) -> str:
+    return "n/a" if value is None else ("yes" if value else "no")
+
+
 def refresh_table(rows) -> str:
     cases = [c for c in ("case3", "case4") if rows and c in rows[0]]
     head = "| threshold [%] |" + "".join(
         f" {c} refreshes | {c} EKF wall [s] | {c} rmse (u, v, w) [m/s] | "
-        f"{c} final error, last 5 s (u, v, w) [m/s] | {c} converged |"
+        f"{c} final error, {_final_label(rows, c)} (u, v, w) [m/s] | "
+        f"{c} converged (final error within the paper's bar) |"
         for c in cases
     )
     lines = [head, "|---|" + "---|---|---|---|---|" * len(cases)]
     for r in rows:
         cells = "".join(
             f" {r[c]['refreshes']} | {_n(r[c]['wall_time_s'], 2)} | {_vec(r[c]['rmse_mps'])} | "
-            f"{_vec(r[c].get('final_mean_err_mps'))} | {'yes' if r[c]['converged'] else 'no'} |"
+            f"{_vec(r[c].get('final_mean_err_mps'))} | {_yes_no(r[c]['converged'])} |"
             for c in cases
         )
         lines.append(f"| {100 * r['refresh_threshold']:g} |{cells}")
+    bars = [
+        f"{c}: {_vec(rows[0][c]['converged_bar_mps'])} m/s"
+        for c in cases
+        if rows[0][c].get("converged_bar_mps")
+    ]
+    if bars:
+        lines += ["", "Convergence bars (the paper's EKF accuracy, u, v, w): " + "; ".join(bars)]
     return "\n".join(lines) + "\n"
 
 

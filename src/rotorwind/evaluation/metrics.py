@@ -34,8 +34,9 @@ def error_stats(est: np.ndarray, truth: np.ndarray) -> dict:
 
 
 # s, how long a response must stay in the band, up to the end of the record, to count as
-# settled; assumed: 5 leak times of the default VT (0.2 s) and longer than the ~0.4 s the
-# literal form's undamped oscillation spends inside a 5 cm/s band per swing (docs/vt_forms.json)
+# settled; assumed: 5 leak times of the default VT (0.2 s), and 10x the time an undamped
+# oscillation spends in the band per crossing (the literal VT form's triangle wave at a_MAX =
+# 1 m/s^2 crosses a 5 cm/s band in 2 * 0.05 / 1 = 0.1 s, docs/figures/vt_forms.png)
 SETTLE_HOLD_S = 1.0
 
 
