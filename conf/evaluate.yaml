@@ -16,17 +16,30 @@ checkpoints: null         # folder of exported networks; null = the shipped chec
 coefficients: networks    # networks | analytic (ablation without surrogate error)
 final_window_s: 5.0       # s, the last seconds of each flight whose mean error is reported as the final error (results.json final_mean_err_mps); assumed
 ekf_turbulence_from_case: true  # paper: V of Eq. (33) = diag of the case's turbulence sigma^2
-# Sensor variants, the first is primary (results.json "cases"). The paper's Table 2 sigma_y of
-# 4.7e-5 m/s for the VT is far below what 0.05 m/s^2 accelerometer noise allows (see the
-# Cramer-Rao bound in the report): its figures look noise-free, so both are run.
+estimators: [vt, ekf]     # estimators run on every case (each needs its `estimator@NAME` default above)
+paper_bar_of: {}          # estimator -> whose paper bar it is held to (vt and ekf: their own)
+# Sensor variants, the first is primary (results.json "cases"). A variant sets the sensor noise
+# of the flights and may override estimator keys; flights and estimates that two variants share
+# are computed once. The paper's Table 2 sigma_y of 4.7e-5 m/s for the VT is far below what
+# 0.05 m/s^2 accelerometer noise allows (see the Cramer-Rao bound in the report): its figures
+# look noise-free, so the noise-free variant is run too.
 variants:
-  - name: paper           # the paper's sensor sigmas (MODELING.md s.8), as noise
+  - name: realistic       # what a user gets: the paper's sensor sigmas as noise, every estimator reads the measured state and starts from its first measurement
     sensors: {}
+    estimator_overrides:
+      vt: {use_true_state: false}
+      ekf: {initial_state: measurement}
+  - name: paper           # the paper's setting: the same noisy flights, the VT reads the exact state ("all states available"), the EKF starts from the true x(0)
+    sensors: {}
+    estimators: [vt, ekf]
+    estimator_overrides:
+      vt: {use_true_state: true}
+      ekf: {initial_state: truth}
   - name: noise_free      # the same R in the estimators, no noise in the measurements
     sensors: {accel_sigma_mps2: 0.0, velocity_sigma_mps: 0.0, angle_sigma_rad: 0.0, rate_sigma_radps: 0.0, position_xy_sigma_m: 0.0, position_z_sigma_m: 0.0}
+    estimator_overrides:
+      ekf: {initial_state: truth}
 verbose: false
-ekf:
-  initial_state: truth    # paper: x_e(0) = x(0), the known trim the simulated flights start from
 
 hydra:
   run:

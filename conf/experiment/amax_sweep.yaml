@@ -5,9 +5,11 @@ defaults:
   - override /hydra/launcher: local_joblib
 
 cases: [case1, case3]
-variants:
+estimators: [vt, ekf]
+variants:                 # the paper's setting (a claim about the paper's estimators)
   - name: paper
     sensors: {}
+    estimator_overrides: {vt: {use_true_state: true}, ekf: {initial_state: truth}}
 
 hydra:
   callbacks:

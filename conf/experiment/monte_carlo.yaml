@@ -6,9 +6,10 @@ defaults:
   - override /hydra/launcher: local_joblib
 
 cases: [case2, case3, case5]
-variants:
-  - name: paper
+variants:                 # what a user gets: paper noise, every estimator on the measured state
+  - name: realistic
     sensors: {}
+    estimator_overrides: {vt: {use_true_state: false}, ekf: {initial_state: measurement}}
 
 hydra:
   callbacks:

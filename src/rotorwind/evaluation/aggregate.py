@@ -11,6 +11,7 @@ from scipy import stats
 from ..atomic import write_json, write_text
 from ..errors import RotorwindError
 from ..flight.figures import plt, save_figure
+from .report import est_label, estimators
 
 METRICS = ("mean_err_mps", "rmse_mps", "max_abs_err_mps", "std_mps")
 COMPONENTS = ("ug", "vg", "wg")
@@ -38,7 +39,7 @@ def aggregate(results: list[dict], confidence: float = 0.95) -> dict:
     for case in cases:
         runs = [r["cases"][case] for r in results if case in r["cases"]]
         entry = {}
-        for est in ("vt", "ekf"):
+        for est in estimators(runs[0]):
             entry[est] = {
                 m: {
                     comp: interval([run[est][m][i] for run in runs], confidence)
@@ -59,11 +60,11 @@ def box_figure(agg: dict, path: Path) -> Path:
     fig, axes = plt.subplots(1, len(cases), figsize=(4.5 * len(cases), 4), squeeze=False)
     for ax, case in zip(axes[0], cases, strict=True):
         data, labels = [], []
-        for est in ("vt", "ekf"):
+        for est in agg["cases"][case]:
             errs = np.asarray(agg["cases"][case][est]["samples"]["mean_err_mps"])
             for i, comp in enumerate(COMPONENTS):
                 data.append(errs[:, i])
-                labels.append(f"{est.upper()}\n{comp}")
+                labels.append(f"{est_label(est)}\n{comp}")
         ax.boxplot(data, tick_labels=labels)
         ax.axhline(0, color="k", lw=0.8)
         ax.set_title(f"{case}: window-mean error, {agg['runs']} seeds")
@@ -80,7 +81,7 @@ def markdown(agg: dict, confidence: float) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     for case, entry in agg["cases"].items():
-        for est in ("vt", "ekf"):
+        for est in entry:
             cells = []
             for m in ("mean_err_mps", "rmse_mps"):
                 for comp in COMPONENTS:
@@ -89,7 +90,7 @@ def markdown(agg: dict, confidence: float) -> str:
                     cells.append(
                         f"{iv['mean']:+.4f} ± {hw:.4f}" if hw is not None else f"{iv['mean']:+.4f}"
                     )
-            lines.append(f"| {case} | {est.upper()} | " + " | ".join(cells) + " |")
+            lines.append(f"| {case} | {est_label(est)} | " + " | ".join(cells) + " |")
     head = f"Monte Carlo over {agg['runs']} seeds: mean ± {pct} % interval (m/s).\n\n"
     return head + "\n".join(lines) + "\n"
 

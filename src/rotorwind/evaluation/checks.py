@@ -48,17 +48,20 @@ SPECS = (
 )
 
 
-def paper_checks(cases: dict, paper: dict) -> list[dict]:
+def paper_checks(cases: dict, paper: dict, bar_of: dict | None = None) -> list[dict]:
+    """Every estimator in the results against the paper's bar of the estimator it stands in
+    for (`bar_of`: e.g. the smoother is held to the VT's bars, ekf_accel to the KF's)."""
+    bar_of = {"vt": "vt", "ekf": "ekf", **(bar_of or {})}
     out = []
     for case, metric, comps, (pcase, pkey), label, absolute in SPECS:
         if case not in cases:
             continue
-        for est in ("vt", "ekf"):
+        for est in [e for e in cases[case] if e in bar_of]:
             for i in comps:
                 value = cases[case][est][metric][i]
                 value = abs(value) if absolute else value
                 name = f"{case} {est} " + label.format(c=COMPONENTS[i])
-                bar = paper[pcase][pkey][est]
+                bar = paper[pcase][pkey][bar_of[est]]
                 out.append(
                     _check(name, value, bar, case=case, estimator=est, metric=metric, component=i)
                 )

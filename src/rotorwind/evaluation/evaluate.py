@@ -9,6 +9,8 @@ this function once per seed through Hydra's multirun.
 from __future__ import annotations
 
 import copy
+import inspect
+import json
 import time
 from pathlib import Path
 
@@ -30,8 +32,6 @@ from .checks import paper_checks
 from .metrics import error_stats, final_window, series_stats, step_response, window_mask
 from .report import write_report
 
-ESTIMATORS = ("vt", "ekf")
-
 
 def case_config(name: str, seed, duration) -> dict:
     # Hydra's search path of the running app: a user's DIR/case/NAME.yaml with
@@ -42,13 +42,23 @@ def case_config(name: str, seed, duration) -> dict:
     return fit_to_duration(case, duration)  # windows and step fitted, with a notice
 
 
-def _ekf_config(base: dict, case: dict, from_case: bool) -> dict:
-    """The paper sets V of Eq. (33) from the case's turbulence sigma (zero without turbulence)."""
-    cfg = copy.deepcopy(base)
-    if from_case:
+def _estimator_config(cfg: dict, name: str, case: dict, variant: dict) -> dict:
+    """The estimator's config for this case and variant: the paper sets V of Eq. (33) from the
+    case's turbulence sigma (EKF), and a variant may override any key (e.g. what state the VT
+    reads, `estimator_overrides: {vt: {use_true_state: true}}`)."""
+    if name not in cfg:
+        raise ConfigError(
+            "estimators",
+            f"no config for estimator {name!r}: add `estimator@{name}: ...` to defaults",
+        )
+    ec = copy.deepcopy(cfg[name])
+    if ec.get("name") in ("ekf", "ekf_scheduled") and cfg.get("ekf_turbulence_from_case", True):
         turb = case.get("wind", {}).get("turbulence") or {}
-        cfg["turbulence_sigma_mps"] = list(turb.get("sigma_mps", [0.0, 0.0, 0.0]))
-    return cfg
+        ec["turbulence_sigma_mps"] = list(turb.get("sigma_mps", [0.0, 0.0, 0.0]))
+    if "accel_sigma_mps2" in ec:  # design R: the nominal sensor, also in the noise-free variant
+        ec["accel_sigma_mps2"] = cfg["sensors"]["accel_sigma_mps2"]
+    ec.update((variant.get("estimator_overrides") or {}).get(name) or {})
+    return ec
 
 
 def score_case(case: dict, log, estimates: dict, final_s: float = 5.0) -> dict:
@@ -69,6 +79,9 @@ def score_case(case: dict, log, estimates: dict, final_s: float = 5.0) -> dict:
             "diagnostics": est.diagnostics,
             **final_window(t, w, truth, final_s),
         }
+        std = est.extra.get("wind_std")
+        if std is not None:
+            entry.update(consistency(w[mask], truth[mask], std[mask]))
         if case.get("step_time_s") is not None:
             final = float(truth[-1, 2])
             band = float(case.get("settle_band_mps", 0.05))
@@ -77,50 +90,92 @@ def score_case(case: dict, log, estimates: dict, final_s: float = 5.0) -> dict:
     return out
 
 
-def run_variant(cfg: dict, variant: dict, names, coefs, params, bar, out_dir: Path) -> dict:
+def consistency(est, truth, std) -> dict:
+    """2-sigma coverage per component and mean NEES, for estimators that return a std."""
+    from .consistency import coverage_2sigma, mean_nees
+
+    return {
+        "coverage_2sigma": coverage_2sigma(est, truth, std),
+        "mean_nees": mean_nees(est, truth, std),
+    }
+
+
+def _noise_key(sensors_cfg: dict) -> str:
+    """Flights depend on the sensor sigmas, not on which state an estimator reads."""
+    return json.dumps({k: v for k, v in sorted(sensors_cfg.items()) if k != "vt_uses_true_state"})
+
+
+class _Runs:
+    """Flights and estimates shared across variants: a variant that differs from another only in
+    what an estimator reads reuses the other's flights and every estimate that is the same."""
+
+    def __init__(self, cfg: dict, params, coefs):
+        self.cfg, self.params, self.coefs = cfg, params, coefs
+        self.flights, self.estimates = {}, {}
+
+    def flight(self, name: str, sensors_cfg: dict):
+        key = (_noise_key(sensors_cfg), name)
+        if key not in self.flights:
+            case = case_config(name, self.cfg.get("seed"), self.cfg.get("duration_s"))
+            setup = Setup.from_config({**self.cfg, "sensors": sensors_cfg, "case": case})
+            start = time.perf_counter()
+            log = fly(setup, progress=False).log
+            self.flights[key] = (case, log, time.perf_counter() - start)
+        return self.flights[key]
+
+    def estimate(self, flight_key, est_cfg: dict, log):
+        key = (flight_key, json.dumps(est_cfg, sort_keys=True, default=str))
+        if key not in self.estimates:
+            sensors = SensorNoise.from_config(self.cfg["sensors"])
+            estimator = build_estimator(est_cfg, self.params, sensors, self.coefs)
+            (self.estimates[key],) = estimate(estimator, log)
+        return self.estimates[key]
+
+
+def run_variant(cfg: dict, variant: dict, names, runs: _Runs, bar, out_dir: Path) -> dict:
     sensors_cfg = {**cfg["sensors"], **(variant.get("sensors") or {})}
     sensors = SensorNoise.from_config(sensors_cfg)
-    est_cfgs = {"vt": copy.deepcopy(cfg["vt"]), "ekf": cfg["ekf"]}
-    est_cfgs["vt"]["accel_sigma_mps2"] = cfg["sensors"]["accel_sigma_mps2"]  # design R
+    est_names = list(variant.get("estimators") or cfg["estimators"])
     results = {}
     for name in names:
-        case = case_config(name, cfg.get("seed"), cfg.get("duration_s"))
         bar.set_postfix_str(f"{variant['name']}:{name}")
-        setup = Setup.from_config({**cfg, "sensors": sensors_cfg, "case": case})
-        start = time.perf_counter()
-        flight = fly(setup, progress=False)
-        sim_wall = time.perf_counter() - start
-        log = flight.log
-        estimates = {}
-        for est_name in ESTIMATORS:
-            ec = (
-                est_cfgs[est_name]
-                if est_name == "vt"
-                else _ekf_config(
-                    est_cfgs["ekf"], case, bool(cfg.get("ekf_turbulence_from_case", True))
-                )
-            )
-            estimator = build_estimator(ec, params, SensorNoise.from_config(cfg["sensors"]), coefs)
-            (estimates[est_name],) = estimate(estimator, log)
+        case, log, sim_wall = runs.flight(name, sensors_cfg)
+        fkey = (_noise_key(sensors_cfg), name)
+        estimates = {
+            est: runs.estimate(fkey, _estimator_config(cfg, est, case, variant), log)
+            for est in est_names
+        }
         res = score_case(case, log, estimates, float(cfg.get("final_window_s", 5.0)))
         res["sim_wall_time_s"] = sim_wall
-        res["bound"] = mean_wind_bound(coefs, params, log, case["window_s"], sensors.accel_sigma)
-        results[name] = res
-        extra = ()
-        if name == "case2":
-            speed = np.linalg.norm(log.state_true[:, :3], axis=1)
-            extra = (("altitude [m]", -log.state_true[:, 11]), ("speed [m/s]", speed))
-        suffix = "" if variant.get("primary") else f"_{variant['name']}"
-        wind_figure(
-            log.t,
-            log.wind_true,
-            {k: e.wind for k, e in estimates.items()},
-            out_dir / f"{name}{suffix}.png",
-            title=f"{name} ({variant['name']} sensors): {case.get('description', '')}",
-            extra_panels=extra,
+        res["bound"] = mean_wind_bound(
+            runs.coefs, runs.params, log, case["window_s"], sensors.accel_sigma
         )
+        results[name] = res
+        _case_figure(name, case, log, estimates, variant, out_dir)
         bar.update(1)
     return results
+
+
+def _case_figure(name, case, log, estimates, variant, out_dir: Path):
+    extra = ()
+    if name == "case2":
+        speed = np.linalg.norm(log.state_true[:, :3], axis=1)
+        extra = (("altitude [m]", -log.state_true[:, 11]), ("speed [m/s]", speed))
+    suffix = "" if variant.get("primary") else f"_{variant['name']}"
+    kwargs = {}
+    if "std" in inspect.signature(wind_figure).parameters:
+        kwargs["std"] = {
+            k: e.extra["wind_std"] for k, e in estimates.items() if "wind_std" in e.extra
+        }
+    wind_figure(
+        log.t,
+        log.wind_true,
+        {k: e.wind for k, e in estimates.items()},
+        out_dir / f"{name}{suffix}.png",
+        title=f"{name} ({variant['name']} sensors): {case.get('description', '')}",
+        extra_panels=extra,
+        **kwargs,
+    )
 
 
 def evaluate(cfg, out_dir: Path) -> dict:
@@ -133,9 +188,17 @@ def evaluate(cfg, out_dir: Path) -> dict:
     variants[0] = {**variants[0], "primary": True}
     for name in names:  # fail on a bad case name before anything runs
         case_config(name, cfg.get("seed"), cfg.get("duration_s"))
+    cfg["estimators"] = list(cfg.get("estimators") or ["vt", "ekf"])
+    for variant in variants:  # and on an estimator without a config
+        for est in list(variant.get("estimators") or cfg["estimators"]):
+            if not isinstance(cfg.get(est), dict):
+                raise ConfigError(
+                    "estimators", f"{est!r} has no config: add `estimator@{est}: ...` to defaults"
+                )
     cfg["final_window_s"] = number(cfg, "final_window_s", lo=0.0, strict_lo=True)
     params = VehicleParams.from_config(cfg["vehicle"])
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
+    runs = _Runs(cfg, params, coefs)
     start = time.perf_counter()
     out = {
         "seed": cfg.get("seed"),
@@ -145,15 +208,17 @@ def evaluate(cfg, out_dir: Path) -> dict:
     }
     with tqdm(total=len(names) * len(variants), desc="evaluate", unit="case") as bar:
         for variant in variants:
-            cases = run_variant(cfg, variant, names, coefs, params, bar, out_dir)
+            cases = run_variant(cfg, variant, names, runs, bar, out_dir)
             out["variants"][variant["name"]] = {
                 "sensors": variant.get("sensors") or {},
+                "estimator_overrides": variant.get("estimator_overrides") or {},
                 "cases": cases,
             }
     out["primary_variant"] = variants[0]["name"]
     out["cases"] = out["variants"][variants[0]["name"]]["cases"]
     out["checks"] = {
-        v: paper_checks(out["variants"][v]["cases"], cfg["paper"]) for v in out["variants"]
+        v: paper_checks(out["variants"][v]["cases"], cfg["paper"], cfg.get("paper_bar_of"))
+        for v in out["variants"]
     }
     out["wall_time_s"] = time.perf_counter() - start
     write_json(out_dir / "results.json", out)

@@ -22,20 +22,35 @@ def _f(v, nd=4):
     return f"{v:.{nd}g}" if abs(v) < 1e-3 and v != 0 else f"{v:.{nd}f}"
 
 
+LABELS = {"vt": "VT", "ekf": "EKF", "ekf_accel": "accel-EKF", "smoother": "smoother"}
+
+
+def estimators(case: dict) -> list[str]:
+    """The estimator entries of one case's results, in the order they were run."""
+    return [k for k, v in case.items() if isinstance(v, dict) and "rmse_mps" in v]
+
+
+def est_label(name: str) -> str:
+    """The display name of an estimator."""
+    return LABELS.get(name, name)
+
+
 def paper_table(case: dict, paper: dict, title: str) -> list[str]:
+    ests = estimators(case)
     lines = [
         f"### {title}",
         "",
-        "| parameter | nominal | VT (paper) | KF (paper) | VT (ours) | EKF (ours) "
-        "| truth (realised) |",
-        "|---|---|---|---|---|---|---|",
+        "| parameter | nominal | VT (paper) | KF (paper) | "
+        + " | ".join(f"{est_label(e)} (ours)" for e in ests)
+        + " | truth (realised) |",
+        "|---|---|---|---|" + "---|" * len(ests) + "---|",
     ]
     for label, kind, i in ROWS:
         key = f"{kind}_mps"
+        ours = " | ".join(_f(case[e][key][i]) for e in ests)
         lines.append(
             f"| {label} | {_f(paper['nominal'][kind][i])} | {_f(paper['vt'][kind][i])} | "
-            f"{_f(paper['ekf'][kind][i])} | {_f(case['vt'][key][i])} | {_f(case['ekf'][key][i])} | "
-            f"{_f(case['truth'][key][i])} |"
+            f"{_f(paper['ekf'][kind][i])} | {ours} | {_f(case['truth'][key][i])} |"
         )
     return lines + [""]
 
@@ -51,15 +66,25 @@ def checks_table(checks: list[dict]) -> list[str]:
 
 
 def timing_table(cases: dict) -> list[str]:
+    first = next(iter(cases.values()))
+    ests = estimators(first)
     lines = [
-        "| case | flight [s] | simulate [s] | VT [s] | EKF [s] | EKF/VT | EKF refreshes |",
-        "|---|---|---|---|---|---|---|",
+        "| case | flight [s] | simulate [s] | "
+        + " | ".join(f"{est_label(e)} [s]" for e in ests)
+        + " | EKF/VT | EKF refreshes |",
+        "|---|---|---|" + "---|" * len(ests) + "---|---|",
     ]
     for name, c in cases.items():
-        vt, ekf = c["vt"]["wall_time_s"], c["ekf"]["wall_time_s"]
+        walls = " | ".join(f"{c[e]['wall_time_s']:.3f}" for e in ests)
+        ratio = (
+            f"{c['ekf']['wall_time_s'] / c['vt']['wall_time_s']:.1f}"
+            if "vt" in c and "ekf" in c
+            else "n/a"
+        )
+        refreshes = c["ekf"]["diagnostics"].get("refreshes") if "ekf" in c else None
         lines.append(
-            f"| {name} | {c['window_s'][1]:.0f} | {c['sim_wall_time_s']:.2f} | {vt:.3f} | "
-            f"{ekf:.3f} | {ekf / vt:.1f} | {c['ekf']['diagnostics'].get('refreshes')} |"
+            f"| {name} | {c['window_s'][1]:.0f} | {c['sim_wall_time_s']:.2f} | {walls} | "
+            f"{ratio} | {refreshes} |"
         )
     return lines + [""]
 
@@ -111,21 +136,30 @@ def case_paragraph(name: str, c: dict, checks: list[dict], other: dict | None = 
     mine = [k for k in checks if k["name"].startswith(name + " ")]
     met = [k["name"] for k in mine if k["pass"]]
     missed = [k for k in mine if not k["pass"]]
-    vt, ekf = c["vt"], c["ekf"]
-    s = [
-        f"**{name}.** Over t in {c['window_s']} s the VT's mean error is "
-        f"({', '.join(_f(v) for v in vt['mean_err_mps'])}) m/s and its rmse "
-        f"({', '.join(_f(v) for v in vt['rmse_mps'])}) m/s; the EKF's mean error is "
-        f"({', '.join(_f(v) for v in ekf['mean_err_mps'])}) m/s, rmse "
-        f"({', '.join(_f(v) for v in ekf['rmse_mps'])}) m/s.",
-        _bound_sentence(c),
-    ]
-    if "w_overshoot_mps" in vt:
+    s = [f"**{name}.** Over t in {c['window_s']} s:"]
+    for e in estimators(c):
+        r = c[e]
         s.append(
-            f"Step response of w_g: VT overshoot {_f(vt['w_overshoot_mps'])} m/s, settling "
-            f"{_f(vt['w_settle_time_s'], 2)} s; EKF overshoot {_f(ekf['w_overshoot_mps'])} m/s, "
-            f"settling {_f(ekf['w_settle_time_s'], 2)} s (the paper: VT overshoots, KF "
-            "approaches monotonically)."
+            f"{est_label(e)} mean error ({', '.join(_f(v) for v in r['mean_err_mps'])}) m/s, rmse "
+            f"({', '.join(_f(v) for v in r['rmse_mps'])}) m/s"
+            + (
+                f", 2-sigma coverage ({', '.join(_f(v, 3) for v in r['coverage_2sigma'])})"
+                if "coverage_2sigma" in r
+                else ""
+            )
+            + ";"
+        )
+    s.append(_bound_sentence(c))
+    steps = [e for e in estimators(c) if "w_overshoot_mps" in c[e]]
+    if steps:
+        s.append(
+            "Step response of w_g: "
+            + "; ".join(
+                f"{est_label(e)} overshoot {_f(c[e]['w_overshoot_mps'])} m/s, settling "
+                f"{_f(c[e]['w_settle_time_s'], 2)} s"
+                for e in steps
+            )
+            + " (the paper: VT overshoots, KF approaches monotonically)."
         )
     if mine:
         s.append(f"{len(met)} of {len(mine)} of the paper's bars met.")
