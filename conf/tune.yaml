@@ -12,6 +12,7 @@ defaults:
 
 study: ${estimator.name}_${variant}
 flights: [tune_vstep_down, tune_hstep, tune_dryden, tune_sinusoid, tune_vstep_up_25, tune_sin_turb_25, tune_dryden_35, tune_step3d_35]  # the tuning set: every flight of conf/tuning_flights/
+duration_s: null          # null: each flight's duration; a number shortens every flight (tests, quick looks)
 variant: realistic        # the sensor variant tuned for (below): realistic (the evaluation's primary) | noise_free
 # As conf/evaluate.yaml: a variant sets the flights' sensor noise and the estimator keys it
 # overrides; the estimators' R stays the paper's (sensors: paper).

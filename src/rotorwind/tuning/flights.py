@@ -11,7 +11,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from ..config import to_plain
+from ..config import check_number, to_plain
 from ..errors import ConfigError
 from ..flight.cases import Case
 from ..flight.log import FlightLog
@@ -31,16 +31,24 @@ def _load(directory: Path, name: str, what: str) -> dict:
     if not path.is_file():
         known = sorted(p.stem for p in directory.glob("*.yaml"))
         raise ConfigError(what, f"unknown flight {name!r}; available: {known}")
-    case = to_plain(OmegaConf.load(path))
-    Case.from_config(case, prefix=f"{path.name}: ")  # validate before anything runs
+    return to_plain(OmegaConf.load(path))
+
+
+def tuning_flight(name: str, duration_s: float | None = None) -> dict:
+    """The plain case dict of one tuning flight (window end filled in) [s, m/s, m].
+
+    duration_s: a shorter flight (tests, quick looks); the window is clipped to it (its start to
+    at most half of it), a step after the new end is simply not flown."""
+    case = _load(FLIGHT_DIR, name, "flights")
+    Case.from_config(case, prefix=f"{name}.")  # validate before anything runs
     if case["window_s"][1] is None:
         case["window_s"] = [case["window_s"][0], case["duration_s"]]
+    if duration_s is None:
+        return case
+    d = check_number("duration_s", duration_s, lo=0.0, strict_lo=True)
+    w0, w1 = case["window_s"]
+    case["duration_s"], case["window_s"] = d, [min(w0, d / 2), min(w1, d)]
     return case
-
-
-def tuning_flight(name: str) -> dict:
-    """The plain case dict of one tuning flight (window end filled in) [s, m/s, m]."""
-    return _load(FLIGHT_DIR, name, "flights")
 
 
 def tuning_set() -> list[str]:
@@ -49,13 +57,16 @@ def tuning_set() -> list[str]:
 
 
 def reported_cases() -> dict[str, dict]:
-    """The five reported cases (the test set), by name."""
+    """Every reported case of conf/case/ (the test set: the paper's five and the manoeuvres),
+    by name, as written (not validated here: a manoeuvre case has its own schema)."""
     return {p.stem: _load(CASE_DIR, p.stem, "cases") for p in sorted(CASE_DIR.glob("*.yaml"))}
 
 
 def _signature(case: dict) -> str:
-    """(wind, seed, speed): what makes two flights the same flight."""
-    return json.dumps([case.get("wind") or {}, int(case["seed"]), float(case["speed_mps"])])
+    """(wind, seed, speed, plan): what makes two flights the same flight."""
+    speed = case.get("speed_mps")
+    keys = [case.get("wind") or {}, case.get("seed"), speed, case.get("plan")]
+    return json.dumps(keys, sort_keys=True, default=str)
 
 
 def check_disjoint(flights: list[dict], cases: dict[str, dict]) -> None:

@@ -91,7 +91,7 @@ def run_trial(cfg, out_dir: Path | None = None, params: dict | None = None) -> d
     names = list(get(cfg, "flights") or [])
     if not names:
         raise ConfigError("flights", "give at least one tuning flight")
-    flights = [tuning_flight(n) for n in names]
+    flights = [tuning_flight(n, cfg.get("duration_s")) for n in names]
     check_disjoint(flights, reported_cases())
     est_cfg = estimator_config(cfg)
     vehicle = VehicleParams.from_config(cfg["vehicle"])
