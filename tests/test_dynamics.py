@@ -16,7 +16,7 @@ from rotorwind.vehicle.dynamics import (
     attitude_trig,
     rotation_body_to_ned,
 )
-from rotorwind.vehicle.linear import linearise, linearise_fd
+from rotorwind.vehicle.linear import Linearisation, batched_jacobian, linearise_fd
 from rotorwind.vehicle.params import default_vehicle
 from rotorwind.vehicle.rotor import BladeConstants
 from rotorwind.vehicle.trim import trim_level
@@ -222,6 +222,13 @@ def test_specific_force_gradcheck_wrt_wind(trim30):
     xb = x.expand(4, 12).clone()
     wb = torch.tensor(np.random.default_rng(5).normal(size=(4, 3)), requires_grad=True)
     assert torch.autograd.gradcheck(lambda ww: MODEL.specific_force(xb, u.expand(4, 4), ww), (wb,))
+
+
+def linearise(model, x, u, w=(0.0, 0.0, 0.0)) -> Linearisation:
+    """A, B, H by batched_jacobian (the EKF's reverse-mode Jacobian) on the float64 torch path."""
+    args = [torch.as_tensor(np.asarray(v, dtype=np.float64)) for v in (x, u, w)]
+    f0, (A, B, H) = batched_jacobian(model.rhs, args, 12)
+    return Linearisation(A.numpy(), B.numpy(), H.numpy(), f0.numpy())
 
 
 def test_autograd_linearisation_equals_central_differences(trim30):

@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from rotorwind.errors import LogFormatError
-from rotorwind.flight.log import FlightLog
+from rotorwind.flight.log import TRUTH_FIELDS, FlightLog
 from rotorwind.flight.logio import (
     column_names,
     read_log,
@@ -68,13 +68,13 @@ def test_npz_round_trip_bit_for_bit(tmp_path):
     for name, value in log.arrays().items():
         assert bits(getattr(back, name)) == bits(value), name
     assert back.meta == log.meta
-    assert back.has_truth and back.has_wind_truth
+    assert all(getattr(back, name) is not None for name in TRUTH_FIELDS)
 
 
 def test_npz_round_trip_without_truth(tmp_path):
     log = make_log(truth=False)
     back = FlightLog.load(log.save(tmp_path / "real.npz"))
-    assert not back.has_truth and not back.has_wind_truth
+    assert all(getattr(back, name) is None for name in TRUTH_FIELDS)
     assert back.state_true is None and back.wind_true is None
     assert bits(back.state) == bits(log.state)
 
@@ -168,7 +168,7 @@ def test_slice_dt_n():
     assert log.n == 100
     assert log.dt == pytest.approx(DT)
     part = log.slice(log.t[10], log.t[19])
-    assert part.n == 10 and part.has_truth
+    assert part.n == 10 and all(getattr(part, name) is not None for name in TRUTH_FIELDS)
     assert np.array_equal(part.state, log.state[10:20])
     assert part.meta["slice_s"] == [log.t[10], log.t[19]]
     with pytest.raises(LogFormatError, match="t0 <= t1"):

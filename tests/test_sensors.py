@@ -82,15 +82,6 @@ def test_measure_rejects_bad_shapes():
         SensorNoise().measure(np.zeros((5, 12)), np.zeros((4, 3)), np.random.default_rng(0))
 
 
-def test_covariances_are_diagonal_sigma_squared():
-    noise = SensorNoise()
-    np.testing.assert_array_equal(noise.R_accel(), np.eye(3) * 0.05**2)
-    R = noise.R_state()
-    assert R.shape == (12, 12)
-    np.testing.assert_array_equal(R, np.diag(np.diag(R)))
-    np.testing.assert_array_equal(np.diag(R), np.square(PAPER_STATE_SIGMA))
-
-
 def test_state_for_vt():
     t = np.arange(3) * 0.1
     state, exact = np.ones((3, 12)), np.zeros((3, 12))

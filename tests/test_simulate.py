@@ -309,7 +309,7 @@ def test_simulate_task_writes_log_figure_and_summary(tmp_path):
     from rotorwind.flight.log import FlightLog
 
     log = FlightLog.load(tmp_path / "flight.npz")
-    assert log.n == 201 and log.has_truth
+    assert log.n == 201 and log.state_true is not None and log.wind_true is not None
     assert (tmp_path / "flight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

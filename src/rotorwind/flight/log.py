@@ -111,16 +111,6 @@ class FlightLog:
             raise LogFormatError(f"field 't': the step needs at least 2 samples, got {self.n}")
         return float(np.median(np.diff(self.t)))
 
-    @property
-    def has_truth(self) -> bool:
-        """True when every truth field is present (a simulated flight)."""
-        return all(getattr(self, name) is not None for name in TRUTH_FIELDS)
-
-    @property
-    def has_wind_truth(self) -> bool:
-        """True when ``wind_true`` is present (enough to score a wind estimate)."""
-        return self.wind_true is not None
-
     def arrays(self) -> dict[str, np.ndarray]:
         """The present array fields by name (required ones first)."""
         return {k: getattr(self, k) for k in ARRAY_FIELDS if getattr(self, k) is not None}

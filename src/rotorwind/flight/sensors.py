@@ -95,14 +95,6 @@ class SensorNoise:
         accel_noise = rng.standard_normal(accel_true.shape) * self.accel_sigma
         return state_true + state_noise, accel_true + accel_noise
 
-    def R_accel(self) -> np.ndarray:
-        """Accelerometer noise covariance (3, 3) [(m/s^2)^2]: diag(accel_sigma^2)."""
-        return np.eye(3) * self.accel_sigma**2
-
-    def R_state(self) -> np.ndarray:
-        """State measurement noise covariance (12, 12): diag(state_sigma^2)."""
-        return np.diag(np.asarray(self.state_sigma) ** 2)
-
     def state_for_vt(self, log: FlightLog) -> np.ndarray:
         """The (N, 12) state the VT should use: ``state_true`` or the measured ``state``."""
         if not self.vt_uses_true_state:

@@ -19,7 +19,6 @@ not from a list; such a network gets out_mean = out_std = 0 and returns exactly 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -340,10 +339,3 @@ def slice_inputs(box, n_alpha: int, fractions=(0.0, 0.25, 0.5, 0.75, 1.0)):
     alpha = torch.linspace(box[0][0], box[0][1], n_alpha, dtype=torch.float64)
     lo, hi = box[1]
     return alpha, [lo + f * (hi - lo) for f in fractions]
-
-
-def box_degrees(box: Mapping) -> dict:
-    """The box with alpha in degrees (manifest, reports)."""
-    out = {k: [float(v[0]), float(v[1])] for k, v in box.items()}
-    out["alpha_deg"] = [math.degrees(box["alpha"][0]), math.degrees(box["alpha"][1])]
-    return out

@@ -38,16 +38,6 @@ def batched_jacobian(fn, inputs, n_out: int):
     return y[0].detach(), jac
 
 
-def _as_tensor(v):
-    return torch.as_tensor(np.asarray(v, dtype=np.float64))
-
-
-def linearise(model: VehicleModel, x, u, w=(0.0, 0.0, 0.0)) -> Linearisation:
-    """A, B, H by reverse-mode autograd through the float64 torch path of the model."""
-    f0, (A, B, H) = batched_jacobian(model.rhs, [_as_tensor(x), _as_tensor(u), _as_tensor(w)], 12)
-    return Linearisation(A.numpy(), B.numpy(), H.numpy(), f0.numpy())
-
-
 def linearise_fd(model: VehicleModel, x, u, w=(0.0, 0.0, 0.0), h: float = 1e-6) -> Linearisation:
     """The paper's way: centred finite differences on the float path (step h, relative)."""
     args = [np.asarray(a, dtype=np.float64) for a in (x, u, w)]
