@@ -1,0 +1,1 @@
+"""Studies built on the estimators: sensitivities, budgets (one command each in scripts/)."""
