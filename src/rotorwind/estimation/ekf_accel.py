@@ -59,8 +59,9 @@ class AccelFilterConfig:
             raise ConfigError(prefix + "wind_model", f"unknown {wm!r}; one of {MODELS} or auto")
         raw = C.get(cfg, "wind_params", prefix)
         params = {
-            m: C.vector(raw, m, len(parameter_names(m)), prefix + "wind_params.", lo=0.0,
-                        strict_lo=True)
+            m: C.vector(
+                raw, m, len(parameter_names(m)), prefix + "wind_params.", lo=0.0, strict_lo=True
+            )
             for m in MODELS
             if m in raw or m == wm
         }
@@ -107,8 +108,7 @@ def linearise(model, x, u, w, chunk: int = 20000):
             ww = w[sl].detach().clone().requires_grad_(True)
             g = model.specific_force(xx, u[sl], ww)
             rows = [
-                torch.autograd.grad(g[:, k].sum(), [xx, ww], retain_graph=k < 2)
-                for k in range(3)
+                torch.autograd.grad(g[:, k].sum(), [xx, ww], retain_graph=k < 2) for k in range(3)
             ]
         Jx = torch.stack([r[0] for r in rows], 1)
         Jw = torch.stack([r[1] for r in rows], 1)
@@ -188,7 +188,9 @@ class AccelKalmanFilter:
             pm = self._measurements(lin, z, w_bar, ok, 1)
             w, cov, ll = self._estimate(disc, pm)
             if not np.isfinite(w).all():
-                raise RotorwindError(f"{self.name.upper()}: non-finite wind estimate (pass {p + 1})")
+                raise RotorwindError(
+                    f"{self.name.upper()}: non-finite wind estimate (pass {p + 1})"
+                )
             changes.append(float(np.abs(w - w_bar).max()))
             w_bar = w
         info = {
@@ -214,7 +216,7 @@ class AccelKalmanFilter:
             w, cov, info = self.estimate_one(x[i], u[i], z[i], valid[i], b.dt)
             winds.append(w)
             std = np.sqrt(np.maximum(np.diagonal(cov, axis1=-2, axis2=-1), 0.0))
-            extras.append({"wind_std": std})
+            extras.append({"wind_std": std, "wind_cov": cov})
             per.append(info)
         return finish(
             self.name,

@@ -13,7 +13,8 @@ from .ekf import EKFConfig, KalmanBucyFilter
 from .nn_model import network_model
 from .vt import VariationalEstimator, VTConfig
 
-ESTIMATORS = ("vt", "ekf", "ekf_scheduled")
+ESTIMATORS = ("vt", "ekf", "ekf_scheduled", "ekf_accel", "smoother")
+ACCEL_AIDED = ("ekf_accel", "smoother")  # read the measured state and the accelerometer
 COEFFICIENTS = ("networks", "analytic")
 _log = logging.getLogger(__name__)
 
@@ -44,6 +45,12 @@ def build_estimator(est_cfg, params: VehicleParams, sensors: SensorNoise, coefs)
 
         ekf = EKFConfig.from_config(est_cfg, sensors.state_sigma)
         return ScheduledKalmanFilter(model, ekf, ScheduleConfig.from_config(est_cfg))
+    if name in ACCEL_AIDED:  # ekf_accel.py, smoother.py
+        from .ekf_accel import AccelFilterConfig, AccelKalmanFilter
+        from .smoother import WindSmoother
+
+        cfg = AccelFilterConfig.from_config(est_cfg, sensors.state_sigma)
+        return (WindSmoother if name == "smoother" else AccelKalmanFilter)(model, cfg)
     raise ConfigError("estimator.name", f"unknown estimator {name!r}; one of {ESTIMATORS}")
 
 
@@ -73,6 +80,8 @@ def _batch(estimator, logs):
     if estimator.name == "vt":
         used = vt_state_used(estimator, logs)
         return stack_logs(logs, "state_true" if used == "true" else "state", "accel"), used
+    if estimator.name in ACCEL_AIDED:
+        return stack_logs(logs, "state", "accel"), None
     initial = "state_true" if estimator.cfg.initial_state == "truth" else None
     return stack_logs(logs, "state", "state", initial_field=initial), None
 

@@ -31,7 +31,9 @@ BOUNDS = {"q": (-9.0, 2.0), "sigma": (-3.0, 0.7), "time_s": (-0.5, 3.0), "scale_
 
 
 def _kind(name: str) -> str:
-    return "q" if name.startswith("q_") else name.split("_")[0] if name.startswith("sigma") else name
+    return (
+        "q" if name.startswith("q_") else name.split("_")[0] if name.startswith("sigma") else name
+    )
 
 
 @dataclass(frozen=True)

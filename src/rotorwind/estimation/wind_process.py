@@ -117,7 +117,7 @@ def van_loan(A: np.ndarray, Qc: np.ndarray, dt: float):
 
 @dataclass
 class Discrete:
-    """Discrete model of K candidates: s_n+1 = F s_n + e, e ~ N(0, Q); wind = C s; s_0 ~ N(0, P0)."""
+    """K candidates: s_n+1 = F s_n + e, e ~ N(0, Q); wind = C s; s_0 ~ N(0, P0)."""
 
     F: np.ndarray  # (K, n, n)
     Q: np.ndarray  # (K, n, n)

@@ -11,6 +11,7 @@ from ..config import number, to_plain
 from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
 from ..estimation.figures import wind_figure
+from ..evaluation.consistency import estimate_report
 from ..flight.logio import read_log
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
@@ -65,6 +66,9 @@ def run(cfg, out_dir: Path) -> dict:
         **scores(est.t, est.wind, log.wind_true, start),
         "diagnostics": est.diagnostics,
     }
+    report = estimate_report(est, log.wind_true, start, out_dir)  # coverage, NEES, PSD figure
+    if report is not None:
+        result["consistency"] = report
     wind_figure(
         est.t,
         log.wind_true,

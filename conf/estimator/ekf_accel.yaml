@@ -1,0 +1,29 @@
+# Accelerometer-aided wind filter (issue 12): iterated linearised Kalman filter on the VT's
+# accelerometer model, causal (src/rotorwind/estimation/ekf_accel.py); the wind model's constants
+# from the log's likelihood (tune: true, which looks at the whole log) or fixed (tune: false, onboard use).
+# Measurement z = g_NN(x_meas, u, w) + v, R = sigma_a^2 I + J_x Sigma_x J_x^T (Sigma_x from the sensor config).
+name: ekf_accel
+accel_sigma_mps2: ${sensors.accel_sigma_mps2}  # m/s^2, accelerometer noise std; paper (from the sensor config)
+state_noise_in_R: true    # add J_x Sigma_x J_x^T to R (the measured state's noise seen through g); issue 12 (prototype: w_g 2-sigma coverage 0.87 -> 0.92 with it)
+wind_model: auto          # auto (the log's likelihood picks among tuning.models by BIC) | random_walk | integrated_random_walk | gauss_markov | dryden
+tune: true                # choose the wind model's constants by the log's innovation likelihood (no truth); false: wind_params as given
+# Parameters per model (natural units), the tuning's starting point or, with tune: false, the values used:
+#   random_walk / integrated_random_walk: q_u, q_v, q_w  [m^2/s^3] / [m^2/s^5], white-noise intensity of w' / w''
+#   gauss_markov: sigma_u, sigma_v, sigma_w [m/s], T [s], q_mean [m^2/s^3] (random-walk mean under the Gauss-Markov part)
+#   dryden: sigma_u, sigma_v, sigma_w [m/s], L [m] (tau = L / V), q_mean [m^2/s^3]
+wind_params:              # assumed starting points (order-of-magnitude: 0.2 m/s turbulence, L = 100 m as MODELING.md s.7)
+  random_walk: [1.0e-3, 1.0e-3, 1.0e-3]
+  integrated_random_walk: [1.0e-3, 1.0e-3, 1.0e-3]
+  gauss_markov: [0.2, 0.2, 0.2, 5.0, 1.0e-4]
+  dryden: [0.2, 0.2, 0.2, 100.0, 1.0e-4]
+tuning:
+  models: [random_walk, integrated_random_walk, dryden]  # candidates of wind_model: auto; assumed (gauss_markov is the Dryden u-form on every axis: left out for time)
+  block_samples: 10       # samples per tuning pseudo-measurement (wind taken constant over it: 0.1 s at 100 Hz); assumed (speed: a tenth of the full-rate filter)
+  grid_points: 5          # grid values per coordinate and pass (odd); assumed
+  passes: 5               # coordinate-grid passes; assumed (spans 1.5 -> 0.09 decades)
+  span_decades: 1.5       # initial half-width of each coordinate's grid [log10]; assumed
+  shrink: 0.5             # span factor per pass; assumed
+linearisation_passes: 3   # passes linearised at the previous pass's wind (Gauss-Newton); measured on dev flights: max change 1.4 / 0.03 / 8e-5 m/s per pass
+initial_wind_sigma_mps: 3.0         # m/s, prior std of the initial (mean) wind; assumed (a few m/s: the cases' winds are 0-2 m/s)
+initial_wind_rate_sigma_mps2: 1.0   # m/s^2, prior std of the initial wind slope (integrated_random_walk); assumed (a_MAX of the VT, paper)
+airspeed_floor_mps: 5.0   # m/s, floor of the airspeed that sets the Dryden time scale; as the simulator's frozen-turbulence floor (flight/wind.py)
