@@ -2,8 +2,8 @@
 
 Same 6-DOF code as the simulator (`vehicle.dynamics.VehicleModel`); only the load model
 differs: coefficients come from a `CoefficientSet` (the exported networks by default) plus the
-rotor's rate and control derivatives and reference-control correction, scheduled on each
-sample's airspeed (`surrogate.schedule`), instead of the analytic blade-element and shroud
+rotor's rate and control derivatives and trim correction, scheduled on each sample's airspeed
+and angle of attack (`surrogate.schedule`), instead of the analytic blade-element and shroud
 models.  Torch only (batched over any leading shape, float64, differentiable in w_e).
 """
 
@@ -56,8 +56,9 @@ FORCE_OUTPUTS = (0, 1, 2)  # C_x, C_y, C_z of either group: all the specific for
 
 
 class NetworkLoads:
-    """Loads from zero-rate network coefficients plus the rotor's reference-control correction,
-    rate and control derivatives scheduled on each sample's airspeed (`surrogate.schedule`)."""
+    """Loads from zero-rate network coefficients plus the rotor's trim correction, rate and
+    control derivatives scheduled on each sample's airspeed and angle of attack
+    (`surrogate.schedule`)."""
 
     force_only = True  # takes moments=False (VehicleModel.specific_force)
 
@@ -65,16 +66,16 @@ class NetworkLoads:
         self.params, self.coefs = params, coefs
         self.fs, self.ms = rotor_scales(params)
         self.envelope = EnvelopeCounter(coefs.box) if track_envelope else None
-        if schedule is None:  # the level-trim schedule of this vehicle for these networks
-            schedule = operating_schedule(params, coefs.controls_ref.tolist())
+        if schedule is None:  # the trim schedule of this vehicle for this coefficient set
+            schedule = operating_schedule(params, coefs)
         self.schedule = schedule
         self.shr_rate = coefs.shroud_rate_derivatives.T.contiguous()
 
     def _rotor(self, f, gamma, rates, ctrl, rows, want):
         """The six rotor coefficients in body axes (only `rows` right when want is set)."""
-        a, c, d_rate, d_ctrl = self.schedule.terms(f.V, rows)
+        a, c, d_rate, d_ctrl = self.schedule.terms(f.V, f.alpha, rows)
         nn = self.coefs.rotor(f.alpha, gamma, want)
-        # At the sample's level trim the rotor is NN + Delta(V) at the trim controls u*(V);
+        # At the trim of the sample's (V, alpha) the rotor is NN + Delta at its controls u*;
         # that trim's cyclic loads are fixed in body axes (the swash plate does not turn with
         # the sideslip): `a` takes them out before the rotation by beta_h, `c` puts them back
         # unrotated, and the control deviations' loads D_ctrl (u - u*) are body-fixed as well.

@@ -3,30 +3,37 @@
 The rotor networks C_iT(alpha, gamma) hold the rotor at the fixed controls they were trained at
 (u_net, the 30 m/s trim: `surrogate.data`), and the paper linearises the controls and rates
 about that one point.  Away from it the linearisation is biased (0.4-0.5 m/s of wind at
-15-20 m/s).  Here the operating point follows the sample: at nodes V_i over the envelope the
-analytic model is trimmed in level flight, and per node are stored
+15-20 m/s).  Here the operating point follows the sample.  The analytic model is trimmed in
+steady straight flight at airspeed nodes V_i and, per node, at a few climb rates c_ij (air-
+relative; |c| <= min(climb_max, V sin(path_angle_max))); at each trim are stored
 
-- u*(V): the trim controls,
-- D_rate(V), D_ctrl(V): the rotor's rate and control derivatives there (`rotor_derivatives`),
-- Delta(V) = C(alpha*, gamma*, u*) - C(alpha*, gamma*, u_net): what the networks miss at that
-  trim because they sit at u_net.
+- u*: the trim controls,
+- D_rate, D_ctrl: the rotor's rate and control derivatives there (`rotor_derivatives`),
+- Delta = C(alpha*, gamma*, u*) - R(alpha*, gamma*): what the rotor coefficients R of the
+  coefficient set miss at that trim (R = the networks at u_net; `delta_against: analytic`
+  uses the analytic model at u_net instead of the networks, leaving the surrogate error in),
 
-so that C(alpha, gamma, u) ~ NN(alpha, gamma) + Delta(V) + D_ctrl(V) (u - u*(V)) + D_rate(V) w
-is exact at every level trim (given the networks) and first order around it.  Between nodes a
-cubic spline in V (the sample's own airspeed: gamma = V / Omega R is already a network input,
-and the level trim is one curve in V) gives C^2 values, evaluated in torch (bucketize + Horner),
-so the VT's autograd and the EKF's Jacobians go through it.
+so that C(alpha, gamma, u) ~ R(alpha, gamma) + Delta + D_ctrl (u - u*) + D_rate w is exact at
+every tabulated trim and first order around it.  The schedule is a function of the sample's
+airspeed V and angle of attack alpha, both computed from the air-relative velocity (the load
+model sees no attitude): per node a polynomial in d_alpha = alpha - alpha*_level(V) through the
+climb trims (a climb at c changes alpha by about -c/V), and a cubic spline in V of everything,
+evaluated in torch (bucketize + Horner), so the VT's autograd and the EKF's Jacobians go
+through it.  d_alpha is clamped to the climbs tabulated at that speed.  With
+`climb_points: 1` the schedule is the level trims in V alone.
 
-The table is computed from the analytic model when the estimator is built (a level trim and 14
-rotor evaluations per node, ~1 s for 19 nodes) and memoised per process, keyed by the vehicle
-digest, u_net and the spec: it is a function of the vehicle and the networks' u_net only, so a
-second vehicle gets its own schedule with nothing to export, and there is no file to go stale.
+The table is computed from the analytic model when the estimator is built (one trim and 14
+rotor evaluations per point, ~0.05 s each) and memoised per process: it is a function of the
+vehicle, the coefficient set and the spec only, so a second vehicle gets its own schedule with
+nothing to export, and there is no file to go stale.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -42,6 +49,7 @@ from ..vehicle.params import VehicleParams
 from ..vehicle.trim import trim_level
 
 SPEED_RANGE = (0.0, 45.0)  # m/s, the flight envelope the schedule must cover (issue 11)
+DELTA_AGAINST = ("coefficient_set", "analytic")
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,10 @@ class ScheduleSpec:
     speeds: tuple[float, ...]  # m/s, nodes, strictly increasing, covering SPEED_RANGE
     altitude: float  # m, trim altitude (the density is constant: no effect on the table)
     derivative_step: float  # -, centred-difference step of the rotor derivatives
+    climb_points: int  # odd: trims per speed node, symmetric in climb rate (1: level only)
+    climb_max: float  # m/s, largest tabulated |climb rate|
+    path_angle_max: float  # rad, largest tabulated |flight-path angle| (caps |c| at low V)
+    delta_against: str  # what Delta corrects: the coefficient set's rotor, or analytic at u_net
 
     @classmethod
     def from_config(cls, cfg: Mapping, prefix: str = "schedule.") -> ScheduleSpec:
@@ -70,13 +82,30 @@ class ScheduleSpec:
                 f"{prefix}speeds_mps",
                 f"must cover the envelope {list(SPEED_RANGE)} m/s, got {speeds[0]}..{speeds[-1]}",
             )
+        m = C.get(cfg, "climb_points", prefix)
+        if isinstance(m, bool) or not isinstance(m, int) or m < 1 or m % 2 == 0:
+            raise ConfigError(f"{prefix}climb_points", f"expected an odd integer >= 1, got {m!r}")
+        against = C.get(cfg, "delta_against", prefix)
+        if against not in DELTA_AGAINST:
+            raise ConfigError(f"{prefix}delta_against", f"one of {DELTA_AGAINST}, got {against!r}")
         return cls(
             speeds=speeds,
             altitude=C.number(cfg, "altitude_m", prefix, lo=0.0),
             derivative_step=C.number(
                 cfg, "derivative_step", prefix, lo=0.0, hi=1e-2, strict_lo=True
             ),
+            climb_points=m,
+            climb_max=C.number(cfg, "climb_max_mps", prefix, lo=0.0, hi=20.0),
+            path_angle_max=math.radians(
+                C.number(cfg, "path_angle_max_deg", prefix, lo=0.0, hi=45.0)
+            ),
+            delta_against=against,
         )
+
+    def climbs(self, speed: float) -> np.ndarray:
+        """The tabulated climb rates [m/s] at airspeed `speed`, symmetric, level in the middle."""
+        top = min(self.climb_max, speed * math.sin(self.path_angle_max))
+        return top * np.linspace(-1.0, 1.0, self.climb_points) if self.climb_points > 1 else [0.0]
 
 
 def default_spec() -> ScheduleSpec:
@@ -89,71 +118,156 @@ def default_spec() -> ScheduleSpec:
 
 
 @dataclass(frozen=True)
-class NodeValues:
-    """The scheduled quantities of one level trim (numpy, float64)."""
+class TrimPoint:
+    """The scheduled quantities of one steady trim (numpy, float64)."""
 
-    speed: float  # m/s
+    speed: float  # m/s, airspeed
+    climb: float  # m/s, air-relative climb rate
     alpha: float  # rad, trim angle of attack
     gamma: float  # -, V / (Omega R)
-    controls: np.ndarray  # (4,) rad, u*(V)
+    controls: np.ndarray  # (4,) rad, u*
     rate: np.ndarray  # (6, 3) per (p, q, r) / Omega
     control: np.ndarray  # (6, 4) per rad
-    delta: np.ndarray  # (6,) C(alpha*, gamma*, u*) - C(alpha*, gamma*, u_net)
+    coeffs: np.ndarray  # (6,) analytic rotor coefficients at the trim (wind frame)
+    coeffs_net: np.ndarray  # (6,) analytic rotor coefficients at (alpha*, gamma*, u_net)
 
 
-def node_values(P: VehicleParams, speed, altitude, net_controls, h, model=None) -> NodeValues:
-    """Level-trim the analytic model at `speed` [m/s] and take the scheduled quantities there."""
+def trim_point(P: VehicleParams, speed, climb, altitude, net_controls, h, model=None):
+    """Trim the analytic model in steady flight at airspeed `speed` climbing at `climb` [m/s]
+    (straight, zero sideslip) and take the scheduled quantities there."""
     model = model or VehicleModel(P, AnalyticLoads(P))
-    tr = trim_level(model, float(speed), float(altitude))
+    c = float(climb)
+    tr = _trim(model, float(speed), c, float(altitude))
     alpha, gamma = float(tr.aux["alpha"]), float(tr.aux["gamma"])
     rate, ctrl = rotor_derivatives(alpha, gamma, tr.controls, P, h=h)
     a, g = (torch.tensor(v, dtype=torch.float64) for v in (alpha, gamma))
 
     def coeffs(u):
-        return rotor_coefficients(a, g, [torch.tensor(float(c), dtype=torch.float64) for c in u], P)
+        return rotor_coefficients(
+            a, g, [torch.tensor(float(v), dtype=torch.float64) for v in u], P
+        ).numpy()
 
-    delta = (coeffs(tr.controls) - coeffs(net_controls)).numpy()
-    return NodeValues(
-        float(speed),
-        alpha,
-        gamma,
-        np.asarray(tr.controls),
-        np.asarray(rate),
-        np.asarray(ctrl),
-        delta,
-    )
+    u = np.asarray(tr.controls)
+    return TrimPoint(float(speed), c, alpha, gamma, u, rate, ctrl, coeffs(u), coeffs(net_controls))
+
+
+def delta_of(point: TrimPoint, coefs, against: str) -> np.ndarray:
+    """Delta at one trim: analytic at the trim minus the coefficient set's rotor there."""
+    if against == "analytic":
+        return point.coeffs - point.coeffs_net
+    a, g = (torch.tensor([v], dtype=torch.float64) for v in (point.alpha, point.gamma))
+    with torch.no_grad():
+        return point.coeffs - coefs.rotor(a, g)[0].numpy()
 
 
 @dataclass(frozen=True)
 class ScheduleTable:
-    """Node values of every scheduled quantity, stacked along the first axis."""
+    """Every trim of the schedule, (n speeds, m climbs) first."""
 
     speeds: np.ndarray  # (n,) m/s
-    alpha: np.ndarray  # (n,) rad
-    controls: np.ndarray  # (n, 4) rad
-    rate: np.ndarray  # (n, 6, 3)
-    control: np.ndarray  # (n, 6, 4)
-    delta: np.ndarray  # (n, 6)
-    net_controls: np.ndarray  # (4,) rad, the networks' reference controls
+    climbs: np.ndarray  # (n, m) m/s
+    alpha: np.ndarray  # (n, m) rad
+    controls: np.ndarray  # (n, m, 4) rad
+    rate: np.ndarray  # (n, m, 6, 3)
+    control: np.ndarray  # (n, m, 6, 4)
+    delta: np.ndarray  # (n, m, 6)
+    net_controls: np.ndarray  # (4,) rad, the coefficient set's reference controls
     build_time_s: float
 
+    @property
+    def level(self) -> int:
+        return self.climbs.shape[1] // 2
 
-def build_table(P: VehicleParams, spec: ScheduleSpec, net_controls) -> ScheduleTable:
-    """Trim the analytic model at every node of `spec` (level flight, zero wind)."""
-    start = time.perf_counter()
-    model = VehicleModel(P, AnalyticLoads(P))
-    nodes = [
-        node_values(P, v, spec.altitude, net_controls, spec.derivative_step, model)
-        for v in spec.speeds
+
+_TRIMS: dict = {}
+
+
+def _trim(model, speed: float, climb: float, altitude: float):
+    # A uniform downdraft c with ground speed sqrt(V^2 - c^2) level is the air-relative climb.
+    ground = math.sqrt(max(speed * speed - climb * climb, 0.0))
+    return trim_level(model, ground, altitude, (0.0, 0.0, float(climb)))
+
+
+def batched_points(P: VehicleParams, trims, net_controls, h: float) -> list:
+    """TrimPoints of many trims with one batched rotor evaluation (16 per trim: the trim, u_net,
+    and the centred differences of `rotor_derivatives`, same steps)."""
+    n = len(trims)
+    alpha = torch.tensor([float(t.aux["alpha"]) for t in trims], dtype=torch.float64)
+    gamma = torch.tensor([float(t.aux["gamma"]) for t in trims], dtype=torch.float64)
+    u0 = torch.tensor([t.controls for t in trims], dtype=torch.float64)  # (n, 4)
+    ctrl = u0.unsqueeze(1).repeat(1, 16, 1)
+    ctrl[:, 1] = torch.tensor([float(c) for c in net_controls], dtype=torch.float64)
+    rates = torch.zeros(n, 16, 3, dtype=torch.float64)
+    om = P.rotor.omega
+    for j in range(3):  # columns 2..7: rate j high, low
+        rates[:, 2 + 2 * j, j], rates[:, 3 + 2 * j, j] = h * om, -h * om
+    for j in range(4):  # columns 8..15: control j high, low
+        ctrl[:, 8 + 2 * j, j] = u0[:, j] + h
+        ctrl[:, 9 + 2 * j, j] = u0[:, j] - h
+    y = rotor_coefficients(
+        alpha[:, None].expand(n, 16),
+        gamma[:, None].expand(n, 16),
+        list(ctrl.unbind(-1)),
+        P,
+        list(rates.unbind(-1)),
+    ).numpy()  # (n, 16, 6)
+    rate = np.stack([(y[:, 2 + 2 * j] - y[:, 3 + 2 * j]) / (2 * h) for j in range(3)], -1)
+    control = np.stack([(y[:, 8 + 2 * j] - y[:, 9 + 2 * j]) / (2 * h) for j in range(4)], -1)
+    return [
+        TrimPoint(
+            float(t.aux["V"]),
+            0.0,  # climb: set by the caller, which knows it
+            float(alpha[i]),
+            float(gamma[i]),
+            np.asarray(t.controls),
+            rate[i],
+            control[i],
+            y[i, 0],
+            y[i, 1],
+        )
+        for i, t in enumerate(trims)
     ]
+
+
+def trim_points(P: VehicleParams, spec: ScheduleSpec, net_controls) -> list:
+    """All trims of the spec, [speed][climb] (memoised per vehicle, u_net and spec)."""
+    u = tuple(float(c) for c in net_controls)
+    key = (P.digest(), u, spec.speeds, spec.altitude, spec.derivative_step, spec.climb_points)
+    key += (spec.climb_max, spec.path_angle_max)
+    if key not in _TRIMS:
+        model = VehicleModel(P, AnalyticLoads(P))
+        grid = [(v, float(c)) for v in spec.speeds for c in spec.climbs(v)]
+        unique = sorted(set(grid))  # the hover node's climbs are all level
+        trims = [_trim(model, v, c, spec.altitude) for v, c in unique]
+        pts = batched_points(P, trims, u, spec.derivative_step)
+        by = {
+            vc: dataclasses.replace(p, speed=vc[0], climb=vc[1])
+            for vc, p in zip(unique, pts, strict=True)
+        }
+        m = spec.climb_points
+        _TRIMS[key] = [
+            [by[vc] for vc in grid[i * m : (i + 1) * m]] for i in range(len(spec.speeds))
+        ]
+    return _TRIMS[key]
+
+
+def build_table(P: VehicleParams, spec: ScheduleSpec, coefs) -> ScheduleTable:
+    """Trim the analytic model at every point of `spec`; Delta against `coefs`' rotor."""
+    start = time.perf_counter()
+    pts = trim_points(P, spec, coefs.controls_ref.tolist())
+
+    def stack(fn):
+        return np.array([[fn(p) for p in row] for row in pts])
+
     return ScheduleTable(
         speeds=np.array(spec.speeds),
-        alpha=np.array([n.alpha for n in nodes]),
-        controls=np.stack([n.controls for n in nodes]),
-        rate=np.stack([n.rate for n in nodes]),
-        control=np.stack([n.control for n in nodes]),
-        delta=np.stack([n.delta for n in nodes]),
-        net_controls=np.asarray([float(c) for c in net_controls]),
+        climbs=stack(lambda p: p.climb),
+        alpha=stack(lambda p: p.alpha),
+        controls=stack(lambda p: p.controls),
+        rate=stack(lambda p: p.rate),
+        control=stack(lambda p: p.control),
+        delta=stack(lambda p: delta_of(p, coefs, spec.delta_against)),
+        net_controls=np.asarray(coefs.controls_ref.tolist()),
         build_time_s=time.perf_counter() - start,
     )
 
@@ -172,87 +286,146 @@ class TorchSpline:
         # (n-1, 4, m): per interval, the cubic's coefficients, highest power first
         self.coef = torch.as_tensor(np.moveaxis(sp.c, 0, 1), dtype=torch.float64).contiguous()
         self.lo, self.hi = float(x[0]), float(x[-1])
+        self._subsets = {}
 
     def __call__(self, x: torch.Tensor, channels=None) -> torch.Tensor:
-        """(..., m) values at x (...,); `channels`: a LongTensor of columns to evaluate."""
+        """(..., m) values at x (...,); `channels`: a tuple of the columns to evaluate."""
         xc = x.clamp(self.lo, self.hi)
         i = torch.bucketize(xc.detach(), self.inner, right=True)
         t = (xc - self.knots[i]).unsqueeze(-1)
-        c = self.coef if channels is None else self.coef[..., channels]
+        if channels is None:
+            c = self.coef
+        else:
+            if channels not in self._subsets:
+                idx = torch.tensor(channels, dtype=torch.long)
+                self._subsets[channels] = self.coef[..., idx].contiguous()
+            c = self._subsets[channels]
         c = c[i]  # (..., 4, m)
         return ((c[..., 0, :] * t + c[..., 1, :]) * t + c[..., 2, :]) * t + c[..., 3, :]
 
 
+def _poly_through(d: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(m, K) coefficients (power 0 first) of the degree m-1 polynomial through (d_j, y_j),
+    d = 0 at the level trim j0 = m // 2; at a node where the d_j coincide (hover: no flow,
+    alpha does not matter) the constant."""
+    m, j0 = len(d), len(d) // 2
+    out = np.zeros((m, y.shape[1]))
+    out[0] = y[j0]  # the level trim's values exactly (d = 0 there)
+    if m == 1 or np.ptp(d) < 1e-9:
+        return out
+    others = [j for j in range(m) if j != j0]
+    V = np.vander(d[others], m, increasing=True)[:, 1:]
+    out[1:] = np.linalg.solve(V, y[others] - y[j0])
+    return out
+
+
+class Surface:
+    """f(V, alpha) of K channels: per speed node a polynomial in d_alpha = alpha - alpha*(V)
+    through the climb trims, and a cubic spline in V of alpha*, the clamp range and the
+    polynomial coefficients."""
+
+    def __init__(self, table: ScheduleTable, values: np.ndarray):
+        n, m, K = values.shape
+        j0 = table.level
+        a0 = table.alpha[:, j0]
+        d = table.alpha - a0[:, None]
+        polys = np.stack([_poly_through(d[i], values[i]) for i in range(n)])  # (n, m, K)
+        cols = [a0[:, None], d.min(1, keepdims=True), d.max(1, keepdims=True)]
+        self.spline = TorchSpline(table.speeds, np.concatenate(cols + [polys.reshape(n, -1)], 1))
+        self.m, self.K = m, K
+        self._idx = {}
+
+    def __call__(self, V: torch.Tensor, alpha: torch.Tensor, columns=None) -> torch.Tensor:
+        """(..., k) at airspeed V [m/s] and angle of attack alpha [rad] (...,); `columns`: a
+        tuple of the k channels wanted (None: all K)."""
+        cols = tuple(range(self.K)) if columns is None else tuple(columns)
+        if cols not in self._idx:
+            idx = (0, 1, 2) + tuple(3 + p * self.K + c for p in range(self.m) for c in cols)
+            self._idx[cols] = None if columns is None else idx
+        s = self.spline(V, self._idx[cols])
+        k = len(cols)
+        d = torch.maximum(torch.minimum(alpha - s[..., 0], s[..., 2]), s[..., 1]).unsqueeze(-1)
+        poly = s[..., 3:]
+        y = poly[..., (self.m - 1) * k :]
+        for p in range(self.m - 2, -1, -1):
+            y = y * d + poly[..., p * k : (p + 1) * k]
+        return y
+
+
 def _packed(table: ScheduleTable) -> np.ndarray:
-    """Per node the combinations the loads need, (n, 54): the flow-part offset
+    """Per trim the combinations the loads need, (n, m, 54): the flow-part offset
     a = Delta - cyc, the body-fixed offset c = cyc - D_ctrl u*, D_rate (3x6), D_ctrl (4x6),
     where cyc = D_ctrl[:, :2] u*[:2] are the trim cyclic's loads (body-fixed, `NetworkLoads`)."""
     ctrl, u = table.control, table.controls
-    cyc = np.einsum("nij,nj->ni", ctrl[:, :, :2], u[:, :2])
+    cyc = np.einsum("...ij,...j->...i", ctrl[..., :2], u[..., :2])
     a = table.delta - cyc
-    c = cyc - np.einsum("nij,nj->ni", ctrl, u)
-    rate_t = np.swapaxes(table.rate, 1, 2).reshape(len(u), 18)  # (n, 3, 6): input-major
-    ctrl_t = np.swapaxes(ctrl, 1, 2).reshape(len(u), 24)  # (n, 4, 6)
-    return np.concatenate([a, c, rate_t, ctrl_t], 1)
+    c = cyc - np.einsum("...ij,...j->...i", ctrl, u)
+    lead = u.shape[:-1]
+    rate_t = np.swapaxes(table.rate, -1, -2).reshape(*lead, 18)  # (3, 6): input-major
+    ctrl_t = np.swapaxes(ctrl, -1, -2).reshape(*lead, 24)  # (4, 6)
+    return np.concatenate([a, c, rate_t, ctrl_t], -1)
 
 
-def _channels(rows) -> torch.Tensor:
-    rows = list(rows)
-    idx = list(rows) + [6 + r for r in rows]
-    idx += [12 + 6 * j + r for j in range(3) for r in rows]
-    idx += [30 + 6 * j + r for j in range(4) for r in rows]
-    return torch.tensor(idx, dtype=torch.long)
+NAMED = {"controls": (4,), "rate": (6, 3), "control": (6, 4), "delta": (6,)}
 
 
 class OperatingSchedule:
-    """The scheduled rotor terms at each sample's airspeed, in torch (see module doc)."""
+    """The scheduled rotor terms at each sample's (V, alpha), in torch (see module doc)."""
 
     def __init__(self, table: ScheduleTable):
         self.table = table
-        self.spline = TorchSpline(table.speeds, _packed(table))
-        self.range = (self.spline.lo, self.spline.hi)
-        self._channels = {}
+        self.surface = Surface(table, _packed(table))
+        n, m = table.alpha.shape
+        named = [getattr(table, k).reshape(n, m, -1) for k in NAMED]
+        self.named = Surface(table, np.concatenate(named, -1))
+        self.level_alpha = TorchSpline(table.speeds, table.alpha[:, table.level : table.level + 1])
+        self._columns = {}
 
-    def terms(self, V: torch.Tensor, rows=(0, 1, 2, 3, 4, 5)):
-        """At airspeed V (...,) [m/s], for the coefficient rows `rows` (r of them):
-        a (..., r) flow-part offset, c (..., r) body-fixed offset, D_rate (..., 3, r) per
-        (p, q, r)/Omega, D_ctrl (..., 4, r) per rad.  Rotor coefficients are then
-        to_body(NN + a) + rates/Omega @ D_rate + controls @ D_ctrl + c."""
+    def terms(self, V: torch.Tensor, alpha: torch.Tensor, rows=(0, 1, 2, 3, 4, 5)):
+        """At airspeed V [m/s] and angle of attack alpha [rad] (...,), for the coefficient rows
+        `rows` (r of them): a (..., r) flow-part offset, c (..., r) body-fixed offset, D_rate
+        (..., 3, r) per (p, q, r)/Omega, D_ctrl (..., 4, r) per rad.  Rotor coefficients are
+        then to_body(R + a) + rates/Omega @ D_rate + controls @ D_ctrl + c."""
         rows = tuple(rows)
-        if rows not in self._channels:
-            self._channels[rows] = None if rows == tuple(range(6)) else _channels(rows)
-        y = self.spline(V, self._channels[rows])
+        if rows not in self._columns:
+            cols = list(rows) + [6 + i for i in rows]
+            cols += [12 + 6 * j + i for j in range(3) for i in rows]
+            cols += [30 + 6 * j + i for j in range(4) for i in rows]
+            self._columns[rows] = None if rows == tuple(range(6)) else tuple(cols)
+        y = self.surface(V, alpha, self._columns[rows])
         r = len(rows)
         a, c = y[..., :r], y[..., r : 2 * r]
         rate = y[..., 2 * r : 5 * r].unflatten(-1, (3, r))
         ctrl = y[..., 5 * r :].unflatten(-1, (4, r))
         return a, c, rate, ctrl
 
-    def values(self, V) -> dict:
-        """The scheduled quantities themselves at V (numpy, for checks): controls (..., 4),
-        rate (..., 6, 3), control (..., 6, 4), delta (..., 6), by the same cubic spline."""
-        t = self.table
-        out = {}
-        for name in ("controls", "rate", "control", "delta", "alpha"):
-            y = getattr(t, name)
-            sp = CubicSpline(t.speeds, y.reshape(len(t.speeds), -1), axis=0, bc_type="not-a-knot")
-            v = np.clip(np.asarray(V, dtype=float), *self.range)
-            out[name] = sp(v).reshape(np.shape(v) + y.shape[1:])
+    def values(self, V, alpha=None) -> dict:
+        """The scheduled quantities at (V, alpha) (numpy, for checks; alpha None: the level
+        trim's): controls (..., 4), rate (..., 6, 3), control (..., 6, 4), delta (..., 6)."""
+        V = torch.as_tensor(np.asarray(V, dtype=float))
+        a_level = self.level_alpha(V)[..., 0]
+        alpha = a_level if alpha is None else torch.as_tensor(np.asarray(alpha, dtype=float))
+        with torch.no_grad():
+            y = self.named(V, alpha).numpy()
+        out, i = {"alpha_level": a_level.numpy()}, 0
+        for name, shape in NAMED.items():
+            k = int(np.prod(shape))
+            out[name] = y[..., i : i + k].reshape(*y.shape[:-1], *shape)
+            i += k
         return out
 
 
-_CACHE: dict = {}
+_SCHEDULES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def operating_schedule(
-    P: VehicleParams, net_controls, spec: ScheduleSpec | None = None
-) -> OperatingSchedule:
-    """The schedule of vehicle P for networks trained at `net_controls` (memoised)."""
+def operating_schedule(P: VehicleParams, coefs, spec: ScheduleSpec | None = None):
+    """The schedule of vehicle P for the coefficient set `coefs` (memoised per set and spec)."""
     spec = spec or default_spec()
-    u = tuple(float(c) for c in net_controls)
-    if not all(math.isfinite(c) for c in u) or len(u) != 4:
+    u = [float(c) for c in coefs.controls_ref.tolist()]
+    if len(u) != 4 or not all(math.isfinite(c) for c in u):
         raise ConfigError("controls_ref", f"expected 4 finite controls, got {u}")
-    key = (P.digest(), u, spec)
-    if key not in _CACHE:
-        _CACHE[key] = OperatingSchedule(build_table(P, spec, u))
-    return _CACHE[key]
+    per_set = _SCHEDULES.setdefault(coefs, {})
+    key = (P.digest(), spec)
+    if key not in per_set:
+        per_set[key] = OperatingSchedule(build_table(P, spec, coefs))
+    return per_set[key]
