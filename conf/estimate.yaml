@@ -3,6 +3,7 @@ defaults:
   - vehicle: shrouded_fan
   - sensors: paper
   - estimator: vt
+  - fit_check: default   # bias alarm thresholds (conf/fit_check/default.yaml)
   - _self_
 
 log: ???                  # path of a flight log (.npz, .csv, .parquet)

@@ -10,6 +10,7 @@ from ..atomic import write_json
 from ..config import number, to_plain
 from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
+from ..estimation.fit_check import model_fit
 from ..estimation.figures import wind_figure
 from ..evaluation.consistency import estimate_report
 from ..flight.logio import read_log
@@ -65,6 +66,8 @@ def run(cfg, out_dir: Path) -> dict:
         "wall_time_s": est.diagnostics["wall_time_s"],
         **scores(est.t, est.wind, log.wind_true, start),
         "diagnostics": est.diagnostics,
+        # bias alarm: does the model fit the log at this wind? (one warning line if not)
+        "model_fit": model_fit(estimator, log, est, sensors, cfg.get("fit_check")),
     }
     report = estimate_report(est, log.wind_true, start, out_dir)  # coverage, NEES, PSD figure
     if report is not None:
