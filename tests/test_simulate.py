@@ -122,7 +122,9 @@ def test_step_gust_moves_the_vehicle_and_it_climbs(gust_flight):
     assert pre < 1e-9
     dtheta = np.degrees(np.abs(r.state[after, 4] - trim.theta).max())
     dw = np.abs(r.state[after, 2] - trim.state[2]).max()
-    assert dtheta > 0.1 or dw > 0.02
+    # measured 0.265 deg and 0.0367 m/s: both within a factor 2 (a response ten times too weak,
+    # or a doubled one, fails)
+    assert 0.13 < dtheta < 0.53 and 0.018 < dw < 0.074
     altitude = -r.state[:, 11]
     assert altitude[-1] - 100.0 > 0.1
     assert -r.state_dot[-1, 11] > 0.05  # still climbing

@@ -116,9 +116,19 @@ def test_unconverged_rotor_model_is_refused(monkeypatch):
 
 
 def test_convergence_check_accepts_the_default_box():
+    """Over the default box the checked call returns the unchecked values, and they are
+    converged: one more inflow Newton iteration moves none by more than 1e-10 relative."""
+    import rotorwind.surrogate.data as D
+
     d = tiny_data()
+    x = d.splits["grid"].x[6]
     an = Analytic(default_vehicle(), d.op.controls, check_convergence=True)
-    an("rotor", d.splits["grid"].x[6])  # no error
+    y = an("rotor", x)  # no error
+    plain = Analytic(default_vehicle(), d.op.controls, check_convergence=False)("rotor", x)
+    assert torch.equal(y, plain) and bool(torch.isfinite(y).all())
+    more = D.rotor_coefficients(x[..., 0], x[..., 1], an.controls, an._P_more)
+    assert float(((y - more).abs() / (1e-3 + y.abs())).max()) <= 1e-10
+    assert float(y.abs().max()) > 1e-3  # real coefficients, not an all-zero stand-in
 
 
 @pytest.mark.parametrize(
