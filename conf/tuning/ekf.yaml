@@ -16,12 +16,12 @@ hydra:
     direction: minimize
     study_name: ${study}
     storage: null
-    n_trials: 40          # assumed: ~8 per free constant, the machine is shared
+    n_trials: 20          # assumed: 4 per free constant; a trial costs ~20 s of CPU (8 flights), the machine is shared
     n_jobs: 1             # trials in one process (the cached logs stay in memory)
     sampler:
       _target_: optuna.samplers.TPESampler
       seed: 13            # assumed
-      n_startup_trials: 10  # assumed
+      n_startup_trials: 8   # random trials before TPE models the objective; assumed
     params:
       estimator.wind_model: choice(random_walk, gauss_markov)
       estimator.wind_process_sigma: tag(log, interval(0.05, 10.0))  # m/s/sqrt(s)

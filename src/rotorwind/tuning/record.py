@@ -58,6 +58,38 @@ def study_record(sweep_dir: Path, config: DictConfig, wall_time_s: float | None)
     }
 
 
+def _fmt(value) -> str:
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
+
+
+def markdown(rec: dict) -> str:
+    """The study in a few lines: best constants, objective, trials, sampler, per-flight terms."""
+    wall = rec.get("wall_time_s")
+    lines = [
+        f"### {rec['study']}: {rec['estimator']}, {rec['variant']} sensors",
+        "",
+        f"{rec['n_trials']} trials, TPE seed {rec['sampler'].get('seed')}, "
+        f"{'?' if wall is None else f'{wall:.0f}'} s; best objective "
+        f"{rec['best']['objective_mps']:.4f} m/s (trial {rec['best']['job']}).",
+        "",
+        "| constant | search space | best |",
+        "|---|---|---|",
+        *(
+            f"| `{k}` | `{rec['search_space'][k]}` | {_fmt(v)} |"
+            for k, v in rec["best"]["params"].items()
+        ),
+        "",
+        "| flight | rms [m/s] | max [m/s] | score [m/s] |",
+        "|---|---|---|---|",
+        *(
+            f"| {name} | {f.get('rms_mps', float('nan')):.4f} | "
+            f"{f.get('max_mps', float('nan')):.4f} | {f['score']:.4f} |"
+            for name, f in rec["best"]["flights"].items()
+        ),
+    ]
+    return "\n".join(lines) + "\n"
+
+
 class StudyRecord(Callback):
     """On multirun end: write the study record to <sweep dir>/study.json and `record`."""
 
@@ -69,6 +101,7 @@ class StudyRecord(Callback):
         wall = time.perf_counter() - self.start if hasattr(self, "start") else None
         rec = study_record(sweep_dir, config, wall)
         write_json(sweep_dir / "study.json", rec)
+        (sweep_dir / "study.md").write_text(markdown(rec))
         if config.get("record"):
             write_json(Path(str(config.record)), rec)  # relative: to the working directory
         log.info(

@@ -12,7 +12,7 @@ from ..errors import ConfigError, RotorwindError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
-from .flights import check_disjoint, flight_log, reported_cases, tuning_flight
+from .flights import cache_key, check_disjoint, flight_log, reported_cases, tuning_flight
 from .objective import flight_score, objective, settings
 
 # A trial whose estimator fails (no stabilising Riccati solution, a non-finite estimate) scores
@@ -70,7 +70,8 @@ def _score_flight(cfg, est_cfg, flight, params, coefs, obj) -> dict:
     variant = variant_of(cfg)
     sensors_cfg = {**cfg["sensors"], **(variant.get("sensors") or {})}
     setup_cfg = {k: cfg[k] for k in ("vehicle", "controller", "sim")}
-    log = flight_log({**setup_cfg, "sensors": sensors_cfg, "case": flight}, cfg.get("cache_dir"))
+    setup_cfg = {**setup_cfg, "sensors": sensors_cfg, "case": flight}
+    log = flight_log(setup_cfg, cfg.get("cache_dir"))
     ec = _flight_config(est_cfg, flight, bool(cfg.get("ekf_turbulence_from_case", True)))
     try:
         estimator = build_estimator(ec, params, SensorNoise.from_config(cfg["sensors"]), coefs)
@@ -80,7 +81,7 @@ def _score_flight(cfg, est_cfg, flight, params, coefs, obj) -> dict:
     score = flight_score(log.t, result.wind, log.wind_true, flight, obj)
     if score["score"] > FAILED_SCORE:  # a non-finite or diverged estimate
         score = {**score, "score": FAILED_SCORE, "error": "estimate diverged"}
-    return score
+    return {**score, "log_key": cache_key(setup_cfg)}  # which simulated log was scored
 
 
 def run_trial(cfg, out_dir: Path | None = None, params: dict | None = None) -> dict:
