@@ -1,5 +1,6 @@
 """Level-flight trim against the reference numbers of MODELING.md s.4, the open-loop
-instability, the LQR design of s.6 and its gain rescheduling."""
+instability, the LQR design of s.6 and its gain rescheduling; the climb, turn and ramp trims of a
+flight plan against their kinematics."""
 
 from __future__ import annotations
 
@@ -9,11 +10,17 @@ import numpy as np
 import pytest
 import yaml
 
+from rotorwind.errors import TrimError
 from rotorwind.flight.lqr import LQRConfig, StabilityAugmentation, lqr_gain
 from rotorwind.paths import CONF_DIR
-from rotorwind.vehicle.dynamics import AnalyticLoads, VehicleModel
+from rotorwind.vehicle.dynamics import (
+    AnalyticLoads,
+    VehicleModel,
+    attitude_trig,
+    rotation_body_to_ned,
+)
 from rotorwind.vehicle.params import default_vehicle
-from rotorwind.vehicle.trim import trim_level
+from rotorwind.vehicle.trim import FlightCondition, trim_flight, trim_level
 
 P = default_vehicle()
 MODEL = VehicleModel(P, AnalyticLoads(P))
@@ -210,3 +217,73 @@ def test_sas_reschedules_beyond_ten_percent_but_keeps_the_trim_reference(
     # the same state again does not refresh a second time
     s(x)
     assert s.refreshes == 1
+
+
+# --------------------------------------------------------------------------- trims of a plan
+
+
+def _ned_kinematics(trim):
+    """From the trimmed state and its derivative, independently of the trim's own residual:
+    NED velocity, NED acceleration R (v_dot + omega x v), Euler rates, angular accelerations."""
+    x = trim.state
+    xd = np.asarray(MODEL.rhs(x, trim.controls, WIND))
+    R = np.array(rotation_body_to_ned(attitude_trig(*x[3:6])))
+    v, w = np.array(x[0:3]), np.array(x[6:9])
+    return R @ v, R @ (xd[0:3] + np.cross(w, v)), xd[3:6], xd[6:9]
+
+
+WIND = (1.0, 1.0, -1.0)  # m/s, case 3's mean wind: the trims must hold in it
+
+
+def test_level_flight_condition_is_the_level_trim(trims):
+    """trim_flight at (30 m/s, north, level) solves trim_level's problem: same numbers."""
+    a, b = trims[30.0], trim_flight(MODEL, FlightCondition(30.0))
+    assert np.max(np.abs(np.subtract(a.state, b.state))) < 1e-12  # measured 0.0
+    assert np.max(np.abs(np.subtract(a.controls, b.controls))) < 1e-12
+
+
+def test_climb_trim_climbs_at_its_rate_with_zero_accelerations():
+    tr = trim_flight(MODEL, FlightCondition(30.0, 0.0, 3.0), wind=WIND)
+    v_ned, a_ned, euler_rates, ang_acc = _ned_kinematics(tr)
+    assert tr.residual_norm < 1e-8
+    assert np.linalg.norm(tr.state[:3]) == pytest.approx(30.0, abs=1e-12)
+    assert -v_ned[2] == pytest.approx(3.0, abs=1e-12)  # climb rate
+    assert abs(v_ned[1]) < 1e-12  # track north
+    assert np.max(np.abs(a_ned)) < 1e-8  # steady: measured ~1e-15
+    assert np.max(np.abs(euler_rates)) < 1e-12 and np.max(np.abs(ang_acc)) < 1e-8
+    # climbing takes power: more collective than level flight at the same speed
+    assert tr.controls[2] > trim_flight(MODEL, FlightCondition(30.0), wind=WIND).controls[2]
+
+
+@pytest.mark.parametrize("heading_deg", [0.0, 57.3])
+def test_turn_trim_is_a_coordinated_circle(heading_deg):
+    """25 m/s, 6 deg/s: the NED acceleration is the centripetal V omega, perpendicular to the
+    track (which is the heading), the heading turns at omega, phi and theta hold, and the bank
+    carries the centripetal force: tan(phi) ~ V omega / g (small pitch/sideslip corrections)."""
+    omega, psi = math.radians(6.0), math.radians(heading_deg)
+    tr = trim_flight(MODEL, FlightCondition(25.0, psi, 0.0, omega), wind=WIND)
+    v_ned, a_ned, euler_rates, ang_acc = _ned_kinematics(tr)
+    assert tr.residual_norm < 1e-8
+    track = np.array([math.cos(psi), math.sin(psi), 0.0])
+    centre = np.array([-math.sin(psi), math.cos(psi), 0.0])  # a right turn: east of north
+    assert np.max(np.abs(v_ned - 25.0 * track)) < 1e-12
+    assert np.max(np.abs(a_ned - 25.0 * omega * centre)) < 1e-8  # centripetal, 2.62 m/s^2
+    assert np.max(np.abs(euler_rates - [0.0, 0.0, omega])) < 1e-12
+    assert np.max(np.abs(ang_acc)) < 1e-8
+    assert math.degrees(tr.state[3]) == pytest.approx(
+        math.degrees(math.atan(25.0 * omega / 9.81)), abs=1.0
+    )  # measured 14.4 deg against 14.9 deg
+
+
+def test_accelerating_trim_accelerates_along_the_track():
+    tr = trim_flight(MODEL, FlightCondition(22.0, 0.0, 0.0, 0.0, -1.0), wind=WIND)
+    _, a_ned, _, ang_acc = _ned_kinematics(tr)
+    assert np.max(np.abs(a_ned - [-1.0, 0.0, 0.0])) < 1e-8
+    assert np.max(np.abs(ang_acc)) < 1e-8
+    # decelerating pitches up against the level trim at the same speed
+    assert tr.theta > trim_flight(MODEL, FlightCondition(22.0), wind=WIND).theta + math.radians(3)
+
+
+def test_climb_faster_than_the_speed_is_a_trim_error():
+    with pytest.raises(TrimError, match="climb rate"):
+        trim_flight(MODEL, FlightCondition(3.0, 0.0, 3.0))

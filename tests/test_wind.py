@@ -1,4 +1,5 @@
-"""Wind components: closed forms, Dryden statistics and spectrum, determinism, config errors."""
+"""Wind components: closed forms (steady, step, Eq. 36, 1-cosine gust, ramp, shear), Dryden
+statistics and spectrum, determinism, config errors."""
 
 from __future__ import annotations
 
@@ -16,6 +17,9 @@ from rotorwind.flight.wind import (
     FT,
     CompositeWind,
     DrydenTurbulence,
+    OneMinusCosineGust,
+    RampWind,
+    ShearWind,
     SinusoidWind,
     SteadyWind,
     StepWind,
@@ -248,6 +252,8 @@ def test_build_empty_is_calm(cfg):
 
 
 TURB = {"sigma_mps": [0.2, 0.2, 0.2], "scale_m": [100.0, 100.0, 100.0]}
+GUST = {"t0_s": 2.0, "length_m": 60.0, "amplitude_mps": [0.0, 0.0, -2.0]}
+SHEAR_POWER = {"ref_altitude_m": 100.0, "ref_mps": [-3.0, 1.0, 0.0], "exponent": 0.143}
 
 
 @pytest.mark.parametrize(
@@ -290,6 +296,27 @@ TURB = {"sigma_mps": [0.2, 0.2, 0.2], "scale_m": [100.0, 100.0, 100.0]}
         ({"step": {"t0_s": 5.0, "delta_mps": [0, 0, -1, 0]}}, "case.wind.step.delta_mps"),
         ({"step": {"delta_mps": [0, 0, -1]}}, "case.wind.step.t0_s"),
         ({"gusts": {"t0_s": 5.0}}, "case.wind.gusts"),
+        (
+            {"one_minus_cosine": {"t0_s": 1.0, "length_m": 0.0, "amplitude_mps": [0, 0, 1]}},
+            "case.wind.one_minus_cosine.length_m",
+        ),
+        (
+            {"one_minus_cosine": [GUST, {**GUST, "amplitude": [0, 0, 1]}]},
+            "case.wind.one_minus_cosine[1].amplitude",
+        ),
+        ({"one_minus_cosine": []}, "case.wind.one_minus_cosine"),
+        ({"ramp": {"t0_s": 5.0, "t1_s": 5.0, "delta_mps": [1, 0, 0]}}, "case.wind.ramp.t1_s"),
+        ({"ramp": {"t0_s": 5.0, "t1_s": 6.0}}, "case.wind.ramp.delta_mps"),
+        (
+            {"shear": {"ref_altitude_m": 100.0, "ref_mps": [3, 0, 0]}},
+            "case.wind.shear.exponent",
+        ),
+        (
+            {"shear": {**SHEAR_POWER, "gradient_per_s": [0.1, 0, 0]}},
+            "case.wind.shear.exponent",
+        ),
+        ({"shear": {**SHEAR_POWER, "ref_altitude_m": 0.0}}, "case.wind.shear.ref_altitude_m"),
+        ({"shear": {**SHEAR_POWER, "exponent": 2.0}}, "case.wind.shear.exponent"),
     ],
 )
 def test_bad_config_names_key(cfg, key):
@@ -298,10 +325,69 @@ def test_bad_config_names_key(cfg, key):
 
 
 def test_unknown_key_lists_valid_keys():
-    with pytest.raises(ConfigError, match="mean_mps, step, sinusoid, turbulence"):
+    with pytest.raises(ConfigError, match="mean_mps, step, sinusoid, turbulence, one_minus_cosine"):
         build_wind({"steady": [0, 0, 0]}, V, H)
 
 
 def test_non_mapping_config_rejected():
     with pytest.raises(ConfigError, match=re.escape("'vehicle.gust'")):
         build_wind([1, 2, 3], V, H, prefix="vehicle.gust.")
+
+
+# --------------------------------------------------------------------------- gust, ramp, shear
+
+
+def test_one_minus_cosine_is_the_closed_form_over_its_length():
+    """60 m at 30 m/s: T = 2 s; w = A/2 (1 - cos(2 pi (t - t0)/T)) on [t0, t0 + T], else 0."""
+    t = np.linspace(0.0, 6.0, 601)
+    w = build_wind({"one_minus_cosine": GUST}, V, H).sample(t, None)
+    T = 60.0 / V
+    phase = (t - 2.0) / T
+    expect = np.where((phase >= 0) & (phase <= 1), -1.0 * (1 - np.cos(2 * np.pi * phase)), 0.0)
+    assert np.max(np.abs(w[:, 2] - expect)) < 1e-15
+    assert np.all(w[:, :2] == 0.0)
+    assert w[np.argmin(np.abs(t - (2.0 + T / 2))), 2] == pytest.approx(-2.0, abs=1e-12)  # peak
+    # MIL-F-8785C rising half: (1 - cos(pi x / d_m)) / 2 with d_m = length / 2, x = V (t - t0)
+    rise = (t >= 2.0) & (t <= 2.0 + T / 2)
+    x = V * (t[rise] - 2.0)
+    assert np.allclose(w[rise, 2], -2.0 * 0.5 * (1 - np.cos(np.pi * x / 30.0)), atol=1e-14)
+
+
+def test_gust_duration_follows_the_speed_at_its_onset():
+    gust = build_wind({"one_minus_cosine": GUST}, V, H, speed_at=lambda t: 15.0 + t).parts[0]
+    assert gust.speed_mps == 17.0 and gust.duration_s == pytest.approx(60.0 / 17.0)
+
+
+def test_a_list_of_gusts_is_their_sum():
+    second = {"t0_s": 3.0, "length_m": 30.0, "amplitude_mps": [1.0, 0.5, 0.0]}
+    t = np.linspace(0.0, 6.0, 301)
+    both = build_wind({"one_minus_cosine": [GUST, second]}, V, H).sample(t, None)
+    a = OneMinusCosineGust(2.0, 60.0, (0.0, 0.0, -2.0), V).sample(t)
+    b = OneMinusCosineGust(3.0, 30.0, (1.0, 0.5, 0.0), V).sample(t)
+    assert np.array_equal(both, a + b)
+
+
+def test_ramp_is_linear_between_its_times():
+    t = np.array([0.0, 5.0, 7.5, 10.0, 15.0, 20.0])
+    w = RampWind(5.0, 15.0, (2.0, 0.0, -1.0)).sample(t)
+    assert np.allclose(w[:, 0], [0.0, 0.0, 0.5, 1.0, 2.0, 2.0], atol=1e-15)
+    assert np.allclose(w[:, 2], [0.0, 0.0, -0.25, -0.5, -1.0, -1.0], atol=1e-15)
+    built = build_wind({"ramp": {"t0_s": 5.0, "t1_s": 15.0, "delta_mps": [2.0, 0.0, -1.0]}}, V, H)
+    assert np.array_equal(built.sample(t, None), w)
+
+
+def test_power_law_shear():
+    """w(h) = ref (h / h_ref)^alpha, 0 at and below the ground."""
+    shear = build_wind({"shear": SHEAR_POWER}, V, H).shear
+    for h in (0.0, 10.0, 100.0, 166.0):
+        f = (h / 100.0) ** 0.143
+        assert shear.at_altitude(h) == pytest.approx((-3.0 * f, 1.0 * f, 0.0), abs=1e-15)
+    assert shear.at_altitude(-5.0) == (0.0, 0.0, 0.0)
+
+
+def test_linear_shear_and_shear_is_not_in_the_time_samples():
+    cfg = {"ref_altitude_m": 100.0, "ref_mps": [1.0, 0.0, 0.0], "gradient_per_s": [0.02, 0, 0.01]}
+    wind = build_wind({"shear": cfg, "mean_mps": [0.5, 0.0, 0.0]}, V, H)
+    assert wind.shear == ShearWind(100.0, (1.0, 0.0, 0.0), gradient=(0.02, 0.0, 0.01))
+    assert wind.shear.at_altitude(150.0) == pytest.approx((2.0, 0.0, 0.5), abs=1e-15)
+    assert np.array_equal(wind.sample(np.zeros(2), None), [[0.5, 0, 0], [0.5, 0, 0]])

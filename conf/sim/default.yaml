@@ -13,3 +13,5 @@ plan:                     # limits of a case's flight plan (flight/plan.py); a p
   node_heading_deg: 5.0   # deg of heading between trim nodes; assumed
   node_climb_mps: 0.5     # m/s of climb rate between trim nodes; assumed
   settle_s: 5.0           # s after a ramp's end before its tracking error is scored (summary.json); assumed
+  goal_speed_mps: 1.0     # m/s, |speed error| goal after each ramp (settle_s on); issue 11
+  goal_heading_deg: 3.0   # deg, |heading error| goal after each ramp; issue 11

@@ -34,6 +34,8 @@ LIMIT_KEYS = (
     "node_heading_deg",
     "node_climb_mps",
     "settle_s",
+    "goal_speed_mps",
+    "goal_heading_deg",
 )
 N_REG = 9  # regulated states u..r (flight.lqr)
 
@@ -59,6 +61,8 @@ class PlanLimits:
     node_heading: float  # rad between trim nodes
     node_climb: float  # m/s between trim nodes
     settle_s: float  # s after a ramp before its tracking error is scored
+    goal_speed: float  # m/s, tracking goal after each ramp (issue 11)
+    goal_heading: float  # deg, tracking goal after each ramp (issue 11)
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "sim.plan.") -> PlanLimits:
@@ -75,6 +79,8 @@ class PlanLimits:
             node_heading=pos["node_heading_deg"] * DEG,
             node_climb=pos["node_climb_mps"],
             settle_s=C.number(cfg, "settle_s", prefix, lo=0.0),
+            goal_speed=pos["goal_speed_mps"],
+            goal_heading=pos["goal_heading_deg"],
         )
 
 
@@ -185,13 +191,7 @@ class PlanReference:
 
     def command(self, t) -> np.ndarray:
         """(len(t), 3): the plan's speed [m/s], heading [rad], climb [m/s] at times t [s]."""
-        t = np.asarray(t, dtype=float)
-        p = self.points
-        ts = [q.t for q in p]
-        return np.stack(
-            [np.interp(t, ts, [getattr(q, k) for q in p]) for k in ("speed", "heading", "climb")],
-            axis=1,
-        )
+        return plan_command(self.points, t)
 
     def altitude(self, t: float) -> float:
         """Reference altitude [m]: the start altitude plus the integrated plan climb rate."""
@@ -223,6 +223,17 @@ class PlanReference:
             }
             for p in self.points
         ]
+
+
+def plan_command(points, t) -> np.ndarray:
+    """(len(t), 3): speed [m/s], heading [rad], climb [m/s] of plan points at times t [s]
+    (linear ramps between points, held after the last)."""
+    t = np.asarray(t, dtype=float)
+    ts = [q.t for q in points]
+    return np.stack(
+        [np.interp(t, ts, [getattr(q, k) for q in points]) for k in ("speed", "heading", "climb")],
+        axis=1,
+    )
 
 
 def _n_nodes(a: PlanPoint, b: PlanPoint, limits: PlanLimits) -> int:
@@ -363,3 +374,43 @@ def tracking(ref: PlanReference, t, state, state_dot, settle_s: float, t_end=Non
 
 
 _ERR_NAMES = ("speed_mps", "heading_deg", "climb_mps")
+
+
+def plan_summary(ref: PlanReference, t, state, state_dot, limits: PlanLimits) -> dict:
+    """The flown plan for summary.json: points, command against flown at each point's time,
+    per-ramp tracking errors and whether each meets the goal."""
+    t = np.asarray(t)
+    cmd, got = ref.command(t), flown(state, state_dot)
+    at_points = []
+    for p in ref.points:
+        if p.t > t[-1]:
+            break
+        k = int(np.argmin(np.abs(t - p.t)))
+        at_points.append(
+            {
+                "t_s": float(t[k]),
+                "command": _named(cmd[k]),
+                "flown": _named(got[k]),
+            }
+        )
+    ramps = tracking(ref, t, state, state_dot, limits.settle_s)
+    for r in ramps:
+        e = r["max_abs_error"]
+        r["goal_met"] = bool(
+            e["speed_mps"] <= limits.goal_speed and e["heading_deg"] <= limits.goal_heading
+        )
+    return {
+        "points": ref.as_meta(),
+        "at_points": at_points,
+        "ramps": ramps,
+        "goal": {"speed_mps": limits.goal_speed, "heading_deg": limits.goal_heading},
+        "settle_s": limits.settle_s,
+    }
+
+
+def _named(row) -> dict:
+    return {
+        "speed_mps": float(row[0]),
+        "heading_deg": math.degrees(row[1]),
+        "climb_mps": float(row[2]),
+    }

@@ -12,16 +12,19 @@ from ..atomic import write_json
 from ..errors import ConfigError
 from ..flight.figures import flight_figure
 from ..flight.logio import write_table
+from ..flight.plan import plan_summary
 from ..flight.run import Setup, fly
 
 LOG_FORMATS = ("npz", "csv", "parquet")
 
 
-def summarise(flight, wall: float) -> dict:
+def summarise(flight, wall: float, plan_limits=None) -> dict:
+    """summary.json: trim, LQR, speed/altitude ranges, wind statistics, times [SI]; with a plan,
+    the flown plan (`flight.plan.plan_summary`)."""
     log, trim, sas = flight.log, flight.trim, flight.sas
     speed = np.linalg.norm(log.state_true[:, :3], axis=1)
     alt = -log.state_true[:, 11]
-    return {
+    out = {
         "case": log.meta["case"],
         "trim": {
             "residual_norm": trim.residual_norm,
@@ -43,6 +46,11 @@ def summarise(flight, wall: float) -> dict:
         "wall_time_s": wall,
         "sim_loop_wall_time_s": flight.result.wall_time,
     }
+    if flight.reference is not None:
+        out["plan"] = plan_summary(
+            flight.reference, log.t, log.state_true, log.state_dot_true, plan_limits
+        )
+    return out
 
 
 def run(cfg, out_dir: Path) -> dict:
@@ -60,7 +68,7 @@ def run(cfg, out_dir: Path) -> dict:
         flight.log.save(log_path)
     else:
         write_table(flight.log, log_path)
-    summary = summarise(flight, wall)
+    summary = summarise(flight, wall, setup.plan_limits)
     summary["log"] = str(log_path)
     flight_figure(flight.log, out_dir / "flight.png")
     write_json(out_dir / "summary.json", summary)
