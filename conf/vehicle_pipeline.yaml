@@ -21,10 +21,10 @@ target_pct: 1.0           # %, training and verification target per network; pap
 # Where everything goes: checkpoints/ (the exported networks), train/, verify/, flight/,
 # estimate_<name>/, pipeline.json.  Never the shipped checkpoints/ (refused).
 out_dir: runs/vehicle_pipeline/${hydra:runtime.choices.vehicle}
-train_overrides: []       # extra scripts/train.py overrides, e.g. [+width_budget=reduced] (about 1/5 of the time; misses 1 % by ~0.2 points)
+train_overrides: []       # extra scripts/train.py overrides, e.g. ["+width_budget=reduced"] (quoted: an override in a list)
 verify_overrides: []      # extra scripts/verify_surrogates.py overrides
-simulate_overrides: []    # extra scripts/simulate.py overrides (e.g. sensors.accel_sigma_mps2=0)
-estimate_overrides: []    # extra scripts/estimate.py overrides (e.g. score_from_s=5 for a short flight)
+simulate_overrides: []    # extra scripts/simulate.py overrides (e.g. ["sensors.accel_sigma_mps2=0"])
+estimate_overrides: []    # extra scripts/estimate.py overrides (e.g. ["score_from_s=5"] for a short flight)
 verbose: false
 
 hydra:
