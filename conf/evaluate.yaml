@@ -6,6 +6,8 @@ defaults:
   - sensors: paper
   - estimator@vt: vt
   - estimator@ekf: ekf
+  - estimator@ekf_accel: ekf_accel
+  - estimator@smoother: smoother
   - paper: numbers
   - _self_
 
@@ -16,8 +18,8 @@ checkpoints: null         # folder of exported networks; null = the shipped chec
 coefficients: networks    # networks | analytic (ablation without surrogate error)
 final_window_s: 5.0       # s, the last seconds of each flight whose mean error is reported as the final error (results.json final_mean_err_mps); assumed
 ekf_turbulence_from_case: true  # paper: V of Eq. (33) = diag of the case's turbulence sigma^2
-estimators: [vt, ekf]     # estimators run on every case (each needs its `estimator@NAME` default above)
-paper_bar_of: {}          # estimator -> whose paper bar it is held to (vt and ekf: their own)
+estimators: [vt, ekf, ekf_accel, smoother]  # run on every case (each needs its `estimator@NAME` default above)
+paper_bar_of: {ekf_accel: ekf, smoother: vt}  # estimator -> whose paper bar it is held to (vt, ekf: their own); issue 12 holds the smoother to the VT's, the causal filter to the KF's
 # Sensor variants, the first is primary (results.json "cases"). A variant sets the sensor noise
 # of the flights and may override estimator keys; flights and estimates that two variants share
 # are computed once. The paper's Table 2 sigma_y of 4.7e-5 m/s for the VT is far below what

@@ -42,7 +42,7 @@ def case_config(name: str, seed, duration) -> dict:
     return fit_to_duration(case, duration)  # windows and step fitted, with a notice
 
 
-def _estimator_config(cfg: dict, name: str, case: dict, variant: dict) -> dict:
+def estimator_config(cfg: dict, name: str, case: dict, variant: dict) -> dict:
     """The estimator's config for this case and variant: the paper sets V of Eq. (33) from the
     case's turbulence sigma (EKF), and a variant may override any key (e.g. what state the VT
     reads, `estimator_overrides: {vt: {use_true_state: true}}`)."""
@@ -100,6 +100,11 @@ def consistency(est, truth, std) -> dict:
     }
 
 
+def noise_free(sensors_cfg: dict) -> bool:
+    """True when every sensor sigma is zero."""
+    return all(float(v) == 0.0 for k, v in sensors_cfg.items() if "sigma" in k)
+
+
 def _noise_key(sensors_cfg: dict) -> str:
     """Flights depend on the sensor sigmas, not on which state an estimator reads."""
     return json.dumps({k: v for k, v in sorted(sensors_cfg.items()) if k != "vt_uses_true_state"})
@@ -142,7 +147,7 @@ def run_variant(cfg: dict, variant: dict, names, runs: _Runs, bar, out_dir: Path
         case, log, sim_wall = runs.flight(name, sensors_cfg)
         fkey = (_noise_key(sensors_cfg), name)
         estimates = {
-            est: runs.estimate(fkey, _estimator_config(cfg, est, case, variant), log)
+            est: runs.estimate(fkey, estimator_config(cfg, est, case, variant), log)
             for est in est_names
         }
         res = score_case(case, log, estimates, float(cfg.get("final_window_s", 5.0)))
@@ -151,12 +156,12 @@ def run_variant(cfg: dict, variant: dict, names, runs: _Runs, bar, out_dir: Path
             runs.coefs, runs.params, log, case["window_s"], sensors.accel_sigma
         )
         results[name] = res
-        _case_figure(name, case, log, estimates, variant, out_dir)
+        case_figure(name, case, log, estimates, variant, out_dir)
         bar.update(1)
     return results
 
 
-def _case_figure(name, case, log, estimates, variant, out_dir: Path):
+def case_figure(name, case, log, estimates, variant, out_dir: Path):
     extra = ()
     if name == "case2":
         speed = np.linalg.norm(log.state_true[:, :3], axis=1)
@@ -212,6 +217,7 @@ def evaluate(cfg, out_dir: Path) -> dict:
             out["variants"][variant["name"]] = {
                 "sensors": variant.get("sensors") or {},
                 "estimator_overrides": variant.get("estimator_overrides") or {},
+                "noise_free": noise_free({**cfg["sensors"], **(variant.get("sensors") or {})}),
                 "cases": cases,
             }
     out["primary_variant"] = variants[0]["name"]

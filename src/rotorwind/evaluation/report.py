@@ -198,7 +198,7 @@ def write_report(results: dict, paper: dict, path: Path) -> Path:
     quiet = {  # the noise-free variant's checks, to tell noise from model error in a miss
         k["name"]: k
         for v, vchecks in results["checks"].items()
-        if v != primary and not any(results["variants"][v].get("sensors", {}).values())
+        if v != primary and results["variants"][v].get("noise_free")
         for k in vchecks
     }
     for name, c in cases.items():

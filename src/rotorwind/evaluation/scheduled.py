@@ -31,7 +31,7 @@ from ..flight.figures import plt, save_figure
 from ..flight.run import Setup, fly, versions
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
-from .evaluate import _estimator_config, case_config, score_case
+from .evaluate import case_config, estimator_config, score_case
 from .metrics import final_window
 
 FILTERS = (("ekf", "ekf"), ("ekf_scheduled", "scheduled"))  # result name, config key
@@ -133,7 +133,7 @@ def compare(cfg, out_dir: Path) -> dict:
                 log = fly(setup, progress=False).log
                 estimates = {}
                 for label, key in FILTERS:
-                    ec = _estimator_config(
+                    ec = estimator_config(
                         {**cfg, "ekf_turbulence_from_case": turb_from_case}, key, case, variant
                     )
                     estimator = build_estimator(ec, params, design_sensors, coefs)
