@@ -116,7 +116,9 @@ def test_ekf_jacobians_autograd_match_central_differences(model, steady_log):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", ["vt", "ekf"])
-def test_steady_wind_recovered_within_2_percent(kind, exact_model, steady_log):
+def test_steady_wind_recovered(kind, exact_model, steady_log):
+    """Noise-free, exact force model: the late mean recovers the wind to a few times the
+    measured error (VT 1.05e-5 m/s, EKF 8.7e-4 m/s on v_g; 2026-12-16, scheduled model)."""
     if kind == "vt":
         est = VariationalEstimator(exact_model, VTConfig())
         batch = stack_logs(steady_log, "state_true", "accel")
@@ -126,7 +128,8 @@ def test_steady_wind_recovered_within_2_percent(kind, exact_model, steady_log):
     (e,) = est.estimate_batch(batch)
     late = e.t >= 9.0
     mean = e.wind[late].mean(0)
-    assert np.all(np.abs(mean - np.array(WIND)) <= 0.02 * np.abs(WIND)), mean
+    tol = {"vt": 5e-5, "ekf": 3e-3}[kind]  # m/s, ~4x the measured errors above
+    assert np.all(np.abs(mean - np.array(WIND)) <= tol), mean - np.array(WIND)
 
 
 @pytest.mark.parametrize("metric", ["gradient", "gauss_newton"])

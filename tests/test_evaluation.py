@@ -189,8 +189,18 @@ def test_noisy_copies_redraw_only_the_sensor_noise():
 
     log = short_flight(0.5, {"mean_mps": [1.0, 0.0, 0.0]}, noise=True, seed=0)
     sensors = SensorNoise.from_config(yaml.safe_load((CONF_DIR / "sensors/paper.yaml").read_text()))
-    a, b = noisy_copies(log, sensors, 2)
+    copies = noisy_copies(log, sensors, 40)
+    a, b = copies[:2]
     assert a.state_true is log.state_true and np.array_equal(a.wind_true, log.wind_true)
     assert not np.array_equal(a.state, b.state) and not np.array_equal(a.accel, b.accel)
-    noise = (a.state - a.state_true)[:, :3]
-    assert noise.std() == pytest.approx(0.1, rel=0.3)  # the paper's velocity sigma
+    # each state's and axis's noise sigma over 40 x 51 samples is the sensor's: sampling error
+    # 1/sqrt(2 * 2040) = 1.6 %; measured ratios 0.974-1.010 (states), 0.992-1.004 (accel)
+    state = np.stack([c.state - c.state_true for c in copies]).reshape(-1, 12)
+    accel = np.stack([c.accel - c.accel_true for c in copies]).reshape(-1, 3)
+    np.testing.assert_allclose(state.std(0) / np.asarray(sensors.state_sigma), 1.0, atol=0.06)
+    np.testing.assert_allclose(accel.std(0) / sensors.accel_sigma, 1.0, atol=0.06)
+    # and independent: correlation of two copies' normalised noise (612 values, standard
+    # error 1/sqrt(612) = 0.04) measured 0.075; identical copies would give 1
+    sigma = np.asarray(sensors.state_sigma)
+    na, nb = ((c.state - c.state_true) / sigma for c in (a, b))
+    assert abs(np.corrcoef(na.ravel(), nb.ravel())[0, 1]) < 0.2
