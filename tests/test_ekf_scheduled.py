@@ -207,7 +207,8 @@ def test_steady_wind_converges_and_solvers_agree(cfg, vehicle, steady_log):
     sch = _filter(cfg, vehicle)
     (est,) = estimate(sch, steady_log)
     err = est.wind - steady_log.wind_true
-    assert np.abs(err[-100:].mean(0)).max() < 0.05  # the last second
+    # the last second: measured (0.0019, 0.0008, 0.0024) m/s on a 1 m/s wind; ~4x that
+    assert np.abs(err[-100:].mean(0)).max() < 0.01
     assert np.abs(err[0]).max() > 0.9  # it did start from zero wind
     d = est.diagnostics
     assert d["table_lookups"] == len(steady_log.t) and d["table_clamped"] == 0
@@ -261,6 +262,19 @@ def test_comparison_command_two_cases(tmp_path):
                 assert e["wall_time_s"] > 0 and isinstance(e["tends_to_truth"], bool)
             assert c["ekf_scheduled"]["gain_work"]["table_lookups"] == 201
             assert c["ekf"]["gain_work"]["kind"] == "refresh"
+    # the numbers, not only their shapes (measured on 2 s flights, 2026-12-16):
+    summary = out["summary"]
+    # noise-free the two filters agree to 0.012 m/s (the K table is the refreshed gain)
+    assert summary["noise_free"]["max_difference_mps"] < 0.035
+    for vname, var in saved["variants"].items():
+        for c in var["cases"].values():
+            ref, sch = (np.array(c[k]["rmse_mps"]) for k in ("ekf", "ekf_scheduled"))
+            np.testing.assert_allclose(sch, ref, rtol=0.1)  # measured within 4 %
+            if vname == "paper":  # the 0.1 m/s velocity noise dominates v_g: 0.91-1.26 m/s
+                assert ref[1] > 0.3 and sch[1] > 0.3
+    # noise-free case 1 has no lateral wind: v_g stays at 2.8e-5 m/s rms
+    c1 = saved["variants"]["noise_free"]["cases"]["case1"]
+    assert max(c1["ekf"]["rmse_mps"][1], c1["ekf_scheduled"]["rmse_mps"][1]) < 1e-4
     report = (tmp_path / "scheduled_ekf.md").read_text()
     assert "| case3 | ekf_scheduled |" in report and "Sensors: noise_free" in report
     assert out["summary"]["paper"]["wall_time_s"]["ekf"] > 0
