@@ -58,6 +58,28 @@ def study_record(sweep_dir: Path, config: DictConfig, wall_time_s: float | None)
     }
 
 
+def record_from_dir(sweep_dir: Path, record: Path | None = None) -> dict:
+    """The record of a sweep folder after the fact (an interrupted study: the trials that ended),
+    from its first job's config; wall time from the first job's start to the last trial.json."""
+    sweep_dir = Path(sweep_dir)
+    first = min(sweep_dir.glob("*/.hydra/config.yaml"), default=None, key=lambda p: str(p))
+    if first is None:
+        raise RotorwindError(f"{sweep_dir}: no job folder, not a tuning sweep")
+    config = OmegaConf.load(first)
+    hydra_cfg = OmegaConf.load(first.parent / "hydra.yaml")
+    config = OmegaConf.merge(config, {"hydra": hydra_cfg.hydra})
+    stamps = [p.stat().st_mtime for p in sweep_dir.glob("*/trial.json")]
+    starts = [p.stat().st_mtime for p in sweep_dir.glob("*/.hydra/config.yaml")]
+    wall = max(stamps) - min(starts) if stamps else None
+    rec = study_record(sweep_dir, config, wall)
+    rec["interrupted"] = rec["n_trials"] < int(hydra_cfg.hydra.sweeper.n_trials)
+    for path in (sweep_dir / "study.json", record):
+        if path is not None:
+            write_json(path, rec)
+    (sweep_dir / "study.md").write_text(markdown(rec))
+    return rec
+
+
 def _fmt(value) -> str:
     return f"{value:.4g}" if isinstance(value, float) else str(value)
 
@@ -111,3 +133,11 @@ class StudyRecord(Callback):
             rec["best"]["params"],
             sweep_dir / "study.json",
         )
+
+
+if __name__ == "__main__":  # python -m rotorwind.tuning.record SWEEP_DIR [RECORD.json]
+    import sys
+
+    args = [Path(a) for a in sys.argv[1:]]
+    out = record_from_dir(args[0], args[1] if len(args) > 1 else None)
+    print(markdown(out))
