@@ -9,12 +9,13 @@ defaults:
   - case: case3             # the case-3 wind (mean (1, 1, -1) m/s, Dryden sigma 0.2 m/s)
   - estimator@estimator_configs.vt: vt
   - estimator@estimator_configs.ekf: ekf
+  - estimator@estimator_configs.smoother: smoother
   - _self_
 
 case:
   seed: 101               # -, turbulence seed; not the reported case 3's (seed 0): a sensitivity, not a tuned constant
   duration_s: 30.0        # s; assumed, shorter than case 3's 50 s (the window mean converges in ~10 s)
-estimators: [vt, ekf]     # entries of estimator_configs to run (add smoother once it exists)
+estimators: [vt, smoother, ekf]  # entries of estimator_configs to run
 estimator_configs:
   ekf:
     initial_state: truth  # paper: x_e(0) = x(0), as the evaluation sets it

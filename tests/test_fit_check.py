@@ -83,7 +83,8 @@ def null_z(seeds, wind_offset=0.0):
 
 
 def test_null_distribution_is_standard_normal():
-    # 8 logs x 20 windows = 160 z per channel, 1440 in all; measured: pooled mean -0.02, std 1.00
+    # 8 logs x 20 windows = 160 z per channel, 1440 in all; measured: pooled mean 0.011, std
+    # 1.008, KS p = 0.57, per-channel std 0.88-1.09
     z = null_z(range(8))
     pooled = np.concatenate(list(z.values()))
     assert pooled.size == 9 * 8 * 20
@@ -96,8 +97,8 @@ def test_null_distribution_is_standard_normal():
 
 def test_estimator_wind_error_does_not_show_in_state_channels():
     # a 0.3 m/s wind error (an estimator's own error, not a model error): the accelerometer
-    # channels see it (|z| ~ 100), the state channels, taken at the accelerometer-fitted wind,
-    # keep their null spread
+    # channels see it (measured min |z| 38), the state channels, taken at the accelerometer-fitted
+    # wind, keep their null spread (measured std 0.99, max |z| 2.9)
     z = null_z(range(3), wind_offset=0.3)
     assert np.abs(z["accel_x"]).min() > 20
     state = np.concatenate([z[n] for n in ("u_dot", "v_dot", "w_dot", "p_dot", "q_dot", "r_dot")])
@@ -113,7 +114,7 @@ def test_false_alarm_rate_below_bound():
         t, x, u, a, w = linear_log(rng, duration=60.0)
         xm, am = noisy(rng, x, a)
         fired += fc.check_fit(LinearModel(), t, xm, u, am, w, SIGMA, 0.05, cfg)["alarm"]
-    assert fired <= 8  # binomial(20, 0.2): P(> 8) = 0.01
+    assert fired <= 8  # binomial(20, 0.2): P(> 8) = 0.01; measured 5
 
 
 def test_moment_error_fires_on_its_channel():
@@ -123,7 +124,7 @@ def test_moment_error_fires_on_its_channel():
     xm, am = noisy(rng, x, a)
     fit = fc.check_fit(LinearModel(), t, xm, u, am, w, SIGMA, 0.05, NULL_CFG)
     assert fit["alarm"] and fit["worst"]["channel"] in ("p_dot", "q_dot", "r_dot")
-    assert fit["worst"]["residual"] == pytest.approx(-0.02, abs=0.015)
+    assert fit["worst"]["residual"] == pytest.approx(-0.02, abs=0.015)  # measured -0.029, |z| 6.3
 
 
 def test_threshold_closed_form():

@@ -21,6 +21,7 @@ from .. import config as C
 from ..atomic import write_json, write_text
 from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
+from ..estimation.fit_check import model_fit
 from ..flight.run import Setup, fly
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
@@ -57,6 +58,11 @@ def perturbed_vehicle(vehicle: dict, name: str, pct: float) -> dict:
     scale = 1.0 + pct / 100.0
     node[keys[-1]] = [v * scale for v in value] if isinstance(value, list) else value * scale
     return out
+
+
+def source(kind: str, name: str) -> str:
+    """Table row name of an error source: the parameter, or accel_bias_<axis>."""
+    return f"accel_bias_{name}" if kind == "accel" else name
 
 
 def window_bias(log, est, window) -> np.ndarray:
@@ -129,6 +135,7 @@ def run_budget(cfg, out_dir: Path | None = None, progress: bool = True) -> dict:
     jobs += [("param", p, s * spec.step_pct) for p in spec.parameters for s in signs]
     jobs += [("accel", a, s * spec.accel_bias) for a in spec.accel_axes for s in signs]
     biases: dict = {}
+    alarms: dict = {}
     nominal_log = None
     bar = tqdm(total=len(jobs) * len(estimators), desc="model-error runs", disable=not progress)
     for kind, name, delta in jobs:
@@ -145,11 +152,20 @@ def run_budget(cfg, out_dir: Path | None = None, progress: bool = True) -> dict:
             nominal_log = log if kind == "nominal" else nominal_log
         for est_name, estimator in estimators.items():
             (est,) = estimate(estimator, log)
-            key = "nominal" if kind == "nominal" else f"{name}:{delta:+g}"
+            key = "nominal" if kind == "nominal" else f"{source(kind, name)}:{delta:+g}"
             biases.setdefault(est_name, {})[key] = window_bias(log, est, spec.window).tolist()
+            fit = model_fit(estimator, log, est, design, cfg.get("fit_check"))
+            if fit is not None:  # what the bias alarm says on this log
+                alarms.setdefault(est_name, {})[key] = {
+                    "alarm": fit["alarm"],
+                    "max_abs_z": fit["max_abs_z"],
+                    "channel": fit["worst"]["channel"] if fit["worst"] else None,
+                    "residual": fit["worst"]["residual"] if fit["worst"] else None,
+                }
             bar.update()
     bar.close()
     result = tabulate(biases, spec)
+    result["alarm"] = alarms
     result["setup"] = {
         "case": cfg["case"].get("name"),
         "seed": cfg["case"].get("seed"),
@@ -202,10 +218,11 @@ def tabulate(biases: dict, spec: BudgetSpec) -> dict:
             }
         for a in spec.accel_axes:
             s = spec.accel_bias
-            entry = slope_entry(b0, b[f"{a}:{s:+g}"], b.get(f"{a}:{-s:+g}"), 1.0, spec.target)
+            k = source("accel", a)
+            entry = slope_entry(b0, b[f"{k}:{s:+g}"], b.get(f"{k}:{-s:+g}"), 1.0, spec.target)
             # the step is one accel_bias unit: slope per accel_bias, tolerance in m/s^2
             entry["tolerance"] = None if entry["tolerance"] is None else entry["tolerance"] * s
-            rows[f"accel_bias_{a}"] = {
+            rows[k] = {
                 "unit": f"m/s per {s:g} m/s^2",
                 "tolerance_unit": "m/s^2",
                 **entry,
@@ -217,10 +234,23 @@ def tabulate(biases: dict, spec: BudgetSpec) -> dict:
 def markdown(result: dict) -> str:
     """The budget as a markdown table (one row per error source and estimator)."""
     target = result["target_bias_mps"]
+    alarms = result.get("alarm") or {}
+
+    def alarm(est: str, src: str) -> str:
+        """' z (channel) |' of the +step run: the bias alarm's max |z| there."""
+        if not alarms:
+            return ""
+        hit = [v for k, v in alarms.get(est, {}).items() if k.split(":")[0] == src][:1]
+        if not hit:
+            return " - |"
+        h = hit[0]
+        return f" {h['max_abs_z']:.1f}{' **alarm**' if h['alarm'] else ''} ({h['channel']}) |"
+
+    head = " alarm max \\|z\\| at +step |" if alarms else ""
     lines = [
         "| error source | estimator | bias u_g, v_g, w_g per unit | unit | nonlinearity | "
-        f"must be known to (for {target:g} m/s) |",
-        "|---|---|---|---|---|---|",
+        f"must be known to (for {target:g} m/s) |{head}",
+        "|---|---|---|---|---|---|" + ("---|" if alarms else ""),
     ]
     names = list(result["estimators"])
     sources = list(result["estimators"][names[0]]["sources"])
@@ -230,5 +260,5 @@ def markdown(result: dict) -> str:
             slope = ", ".join(f"{v:+.3f}" for v in e["slope"])
             nl = "-" if e["nonlinearity"] is None else f"{e['nonlinearity']:.2f}"
             tol = "-" if e["tolerance"] is None else f"{e['tolerance']:.2g} {e['tolerance_unit']}"
-            lines.append(f"| {src} | {n} | {slope} | {e['unit']} | {nl} | ±{tol} |")
+            lines.append(f"| {src} | {n} | {slope} | {e['unit']} | {nl} | ±{tol} |{alarm(n, src)}")
     return "\n".join(lines) + "\n"
