@@ -105,7 +105,9 @@ def _cfg(overrides):
 
 @pytest.mark.slow
 def test_evaluate_end_to_end_shortened(tmp_path):
-    cfg = _cfg(["cases=[case1,case3]", "duration_s=3.0", "coefficients=analytic"])
+    cfg = _cfg(
+        ["cases=[case1,case3]", "duration_s=3.0", "coefficients=analytic", "estimators=[vt,ekf]"]
+    )
     res = evaluate(cfg, tmp_path)
     saved = json.loads((tmp_path / "results.json").read_text())
     for name in ("case1", "case3"):
@@ -118,12 +120,45 @@ def test_evaluate_end_to_end_shortened(tmp_path):
         assert len(c["truth"]["mean_mps"]) == 3 and c["window_s"][1] == 3.0
     assert "w_overshoot_mps" in saved["cases"]["case1"]["vt"]
     assert len(saved["cases"]["case3"]["ekf"]["final_mean_err_mps"]) == 3
+    _check_against_a_direct_run(cfg, saved, "case3")
     report = (tmp_path / "report.md").read_text()
     assert "Timing" in report and "case3" in report
     # the report is built from results.json: change a number there and the report follows
     res["cases"]["case3"]["vt"]["mean_err_mps"][0] = 123.456
     write_report(res, cfg.paper, tmp_path / "report2.md")
     assert "123.4560" in (tmp_path / "report2.md").read_text()
+
+
+def _check_against_a_direct_run(cfg, saved, name):
+    """The numbers, not the shapes: fly the case and run the primary variant's VT and EKF
+    directly (flight, factory, metrics); results.json must hold the same truth statistics
+    and errors (deterministic: to 1e-9 m/s)."""
+    from omegaconf import OmegaConf
+
+    from rotorwind.estimation.factory import build_estimator, coefficient_set, estimate
+    from rotorwind.evaluation.evaluate import case_config, estimator_config
+    from rotorwind.flight.run import Setup, fly
+    from rotorwind.flight.sensors import SensorNoise
+    from rotorwind.vehicle.params import VehicleParams
+
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    variant = plain["variants"][0]
+    case = case_config(name, plain.get("seed"), plain.get("duration_s"))
+    sensors = {**plain["sensors"], **(variant.get("sensors") or {})}
+    log = fly(Setup.from_config({**plain, "sensors": sensors, "case": case}), progress=False).log
+    mask = window_mask(log.t, case["window_s"])
+    saved_case = saved["cases"][name]
+    truth_mean = log.wind_true[mask].mean(0)
+    np.testing.assert_allclose(saved_case["truth"]["mean_mps"], truth_mean, atol=1e-12)
+    params = VehicleParams.from_config(plain["vehicle"])
+    coefs = coefficient_set("analytic", params)
+    for est_name in ("vt", "ekf"):
+        ec = estimator_config(plain, est_name, case, variant)
+        design = SensorNoise.from_config(plain["sensors"])
+        (est,) = estimate(build_estimator(ec, params, design, coefs), log)
+        stats = error_stats(est.wind[mask], log.wind_true[mask])
+        for key in ("rmse_mps", "mean_err_mps", "max_abs_err_mps"):
+            np.testing.assert_allclose(saved_case[est_name][key], stats[key], atol=1e-9)
 
 
 def test_miss_reason_from_the_bound_and_the_noise_free_twin():
