@@ -15,7 +15,6 @@ from rotorwind.estimation.linear_gaussian import (
     PseudoMeasurements,
     kalman_filter,
     rts_smoother,
-    wind_moments,
 )
 from rotorwind.estimation.wind_process import MODELS, discretise
 from rotorwind.evaluation.consistency import (

@@ -78,6 +78,7 @@ def run(cfg, out_dir: Path) -> dict:
         {est.estimator: est.wind},
         out_dir / "estimate.png",
         title=f"{est.estimator.upper()} on {Path(cfg['log']).name}",
+        std={est.estimator: est.extra["wind_std"]} if "wind_std" in est.extra else None,
     )
     write_json(out_dir / "estimate.json", result)
     return result
