@@ -14,14 +14,14 @@ hydra:
     direction: minimize
     study_name: ${study}
     storage: null
-    n_trials: 40          # assumed: ~7 per free constant, the machine is shared
+    n_trials: 14          # assumed: what the shared machine allowed (a trial: ~10 s of CPU, 1-3 min on the loaded machine)
     n_jobs: 1             # trials in one process (the cached logs stay in memory)
     sampler:
       _target_: optuna.samplers.TPESampler
       seed: 13            # assumed
-      n_startup_trials: 10  # random trials before TPE models the objective; assumed
+      n_startup_trials: 6   # random trials before TPE models the objective; assumed
     params:
-      estimator.costate: choice(leaky, literal, algebraic)
+      estimator.costate: choice(leaky, algebraic)  # literal left out: an undamped co-state, objective 1.05 m/s (shipped 0.21) and 9 min in the first attempt's trial 1 (docs/tuning.md)
       estimator.leak_time_s: tag(log, interval(0.02, 5.0))        # s, read by the leaky form
       estimator.algebraic_gain: tag(log, interval(1.0e-4, 1.0))   # -, read by the algebraic form
       estimator.metric: choice(gradient, gauss_newton)
