@@ -145,7 +145,10 @@ def test_reference_heading_ramps_linearly_and_trims_sit_on_the_nodes(turn_refere
     for t in np.linspace(2.0, 10.0, 17):
         x, _ = ref.at(float(t))
         assert x[5] == pytest.approx(math.radians(45.0 * (t - 2.0) / 8.0), abs=1e-12)
+    assert ref.blend_s == 1.0
     for k, t in enumerate(seg.times[:-1]):  # the last node's time starts the hold
+        if t < 2.0 + ref.blend_s / 2:
+            continue  # blended with the level trim (next test)
         x, u = ref.at(t)
         trim = ref.trims[1][k]
         assert np.allclose(x, trim.state[:9], atol=1e-12) and np.allclose(u, trim.controls)
@@ -155,6 +158,23 @@ def test_reference_heading_ramps_linearly_and_trims_sit_on_the_nodes(turn_refere
     assert x[8] == pytest.approx(math.cos(x[3]) * math.cos(x[4]) * omega, rel=1e-3)
     # before the turn and after the last point: level trims at headings 0 and 45 deg
     assert ref.at(1.0)[0][8] == 0.0 and ref.at(30.0)[0][5] == pytest.approx(math.radians(45))
+
+
+def test_reference_blends_from_one_segment_trim_to_the_next(turn_reference):
+    """blend_s centred on the turn's start (t = 2 s): at 2 s the reference is the mean of the
+    level trim and the turn's first trim, a quarter blend later 1/4 : 3/4 (no step in bank);
+    the heading keeps the plan's ramp."""
+    ref = turn_reference
+    level, turn = ref.segments[0], ref.segments[1]
+    for t, f in ((2.0, 0.5), (2.0 + ref.blend_s / 4, 0.75), (2.0 - ref.blend_s / 4, 0.25)):
+        x, u = ref.at(t)
+        own_x, own_u = ref._segment_at(turn, t)
+        want_x = level.x_ref[-1] + f * (own_x - level.x_ref[-1])
+        assert np.allclose(np.delete(x, 5), np.delete(want_x, 5), atol=1e-12)
+        assert np.allclose(u, level.u_ref[-1] + f * (own_u - level.u_ref[-1]), atol=1e-12)
+        assert x[5] == pytest.approx(math.radians(45.0 / 8.0 * max(t - 2.0, 0.0)), abs=1e-15)
+    assert math.degrees(turn.x_ref[0][3]) > 10.0  # the bank that is not stepped into
+    assert ref.at(2.5)[0][3] == pytest.approx(ref._segment_at(turn, 2.5)[0][3], abs=1e-15)
 
 
 def test_reference_altitude_integrates_the_climb_rate():
@@ -195,10 +215,10 @@ def test_a_short_plan_flies_end_to_end_and_meets_the_goal(tmp_path):
     (ramp,) = summary["plan"]["ramps"]
     err = ramp["max_abs_error"]
     assert ramp["goal_met"] and ramp["window_s"] == [10.0, 14.0]
-    assert err["speed_mps"] == pytest.approx(0.42, abs=0.05)  # measured 0.4195; goal 1 m/s
-    assert err["heading_deg"] == pytest.approx(2.23, abs=0.05)  # measured 2.229; goal 3 deg
+    assert err["speed_mps"] == pytest.approx(0.39, abs=0.05)  # measured 0.3894; goal 1 m/s
+    assert err["heading_deg"] == pytest.approx(2.20, abs=0.05)  # measured 2.203; goal 3 deg
     assert summary["plan"]["points"][2] == pytest.approx(pt(7.0, 22.0, 30.0), abs=1e-12)
-    assert summary["lqr_refreshes"] > 20  # rescheduled along the way (measured 64)
+    assert summary["lqr_refreshes"] > 20  # rescheduled along the way (measured 52)
     log = FlightLog.load(tmp_path / "flight.npz")
     assert log.meta["plan"] == summary["plan"]["points"]
     assert json.loads((tmp_path / "summary.json").read_text())["plan"]["ramps"][0]["goal_met"]

@@ -4,8 +4,8 @@ and the `simulate` task/script with Hydra configs and their validation."""
 from __future__ import annotations
 
 import copy
-import dataclasses
 import json
+import logging
 import math
 
 import numpy as np
@@ -15,7 +15,9 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import MissingConfigException
 from scripts_runner import run_script
 
+from rotorwind.config import to_plain as to_plain_cfg
 from rotorwind.errors import ConfigError, EnvelopeError
+from rotorwind.flight.cases import Case, fit_to_duration
 from rotorwind.flight.lqr import LQRConfig, StabilityAugmentation
 from rotorwind.flight.run import Setup, fly
 from rotorwind.flight.simulate import SimConfig, simulate
@@ -381,3 +383,37 @@ def test_script_flies_a_case_shortened_by_duration_only(tmp_path):
     proc, run_dir = _script(tmp_path, "case=case1", "case.duration_s=1", "progress=false")
     assert proc.returncode == 0, proc.stderr
     assert (run_dir / "flight.npz").is_file()
+
+
+# --------------------------------------------------------------------------- shortened cases
+
+ALL_CASES = sorted(p.stem for p in (CONF_DIR / "case").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("name", ALL_CASES)
+def test_every_case_can_be_shortened_by_its_duration_alone(name, caplog):
+    """`case.duration_s=4`: windows past the end are clipped (a notice says so) for every case."""
+    cfg = to_plain_cfg(compose_cfg([f"case={name}", "case.duration_s=4.0"]))
+    with caplog.at_level(logging.WARNING, logger="rotorwind.flight.cases"):
+        case = Setup.from_config(cfg).case
+    w0, w1 = _yaml(f"case/{name}.yaml")["window_s"]
+    assert case.duration == 4.0
+    assert case.window == (min(w0, 2.0), 4.0)
+    assert ("shortened to 4 s" in caplog.text) == (w0 > 2.0)
+
+
+@pytest.mark.parametrize("name", ALL_CASES)
+def test_evaluation_shortening_fits_every_case(name, caplog):
+    """evaluate's duration_s: window [min(w0, T/2), T], a step moved to T/4 with its gust."""
+    with caplog.at_level(logging.WARNING, logger="rotorwind.flight.cases"):
+        case = fit_to_duration(_yaml(f"case/{name}.yaml"), 6.0)
+    Case.from_config(case)  # flies as configured
+    assert case["window_s"][1] == 6.0 and case["window_s"][0] <= 3.0
+    if name == "case1":
+        assert case["step_time_s"] == 1.5 and case["wind"]["step"]["t0_s"] == 1.5
+        assert "step_time_s 5.0 -> 1.5" in caplog.text
+
+
+def test_a_shortened_turbulent_case_flies(tmp_path):
+    cfg = compose_cfg(["case=case3", "case.duration_s=1.0", "progress=false"])
+    assert run(cfg, tmp_path)["sim_time_s"] == pytest.approx(1.0)

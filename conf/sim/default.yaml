@@ -15,3 +15,4 @@ plan:                     # limits of a case's flight plan (flight/plan.py); a p
   settle_s: 5.0           # s after a ramp's end before its tracking error is scored (summary.json); assumed
   goal_speed_mps: 1.0     # m/s, |speed error| goal after each ramp (settle_s on); issue 11
   goal_heading_deg: 3.0   # deg, |heading error| goal after each ramp; issue 11
+  blend_s: 1.0            # s, the reference moves from one segment's trim to the next over this time (no step in theta/phi_ref); assumed

@@ -36,6 +36,7 @@ LIMIT_KEYS = (
     "settle_s",
     "goal_speed_mps",
     "goal_heading_deg",
+    "blend_s",
 )
 N_REG = 9  # regulated states u..r (flight.lqr)
 
@@ -63,12 +64,15 @@ class PlanLimits:
     settle_s: float  # s after a ramp before its tracking error is scored
     goal_speed: float  # m/s, tracking goal after each ramp (issue 11)
     goal_heading: float  # deg, tracking goal after each ramp (issue 11)
+    blend_s: float = 0.0  # s over which the reference moves from one segment's trim to the next
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "sim.plan.") -> PlanLimits:
         """From the sim config's `plan` block; every key required (units in the YAML)."""
         cfg = _block(C.to_plain(cfg), prefix.rstrip("."), LIMIT_KEYS)
-        pos = {k: C.positive(cfg, k, prefix) for k in LIMIT_KEYS if k != "settle_s"}
+        pos = {
+            k: C.positive(cfg, k, prefix) for k in LIMIT_KEYS if k not in ("settle_s", "blend_s")
+        }
         return cls(
             max_bank=pos["max_bank_deg"] * DEG,
             max_pitch=pos["max_pitch_deg"] * DEG,
@@ -81,6 +85,7 @@ class PlanLimits:
             settle_s=C.number(cfg, "settle_s", prefix, lo=0.0),
             goal_speed=pos["goal_speed_mps"],
             goal_heading=pos["goal_heading_deg"],
+            blend_s=C.number(cfg, "blend_s", prefix, lo=0.0),
         )
 
 
@@ -166,9 +171,9 @@ class Segment:
 class PlanReference:
     """Time-varying LQR reference (x_ref 9, u_ref 4) and the plan's (speed, heading, climb)."""
 
-    def __init__(self, points, segments, trims, altitude0: float):
+    def __init__(self, points, segments, trims, altitude0: float, blend_s: float = 0.0):
         self.points, self.segments, self.trims = points, segments, trims
-        self.altitude0 = altitude0
+        self.altitude0, self.blend_s = altitude0, blend_s
         self._starts = [p.t for p in points]
 
     def _find(self, t: float) -> int:
@@ -176,8 +181,32 @@ class PlanReference:
         return max(bisect.bisect_right(self._starts, t) - 1, 0)
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(x_ref (9,), u_ref (4,)) at t [s], linear between trim nodes."""
-        seg = self.segments[self._find(t)]
+        """(x_ref (9,), u_ref (4,)) at t [s], linear between trim nodes.
+
+        At a point where the ramp rates change, the trims jump (a turn's bank, an acceleration's
+        pitch): within blend_s centred on the point the reference moves linearly from the
+        previous segment's trim to the next one's, so the LQR sees a ramp, not a step (a step of
+        6-12 deg in theta_ref kicks the collective by +-30 deg). Centred, so that a turn's bank
+        is held as long in total as the plan's yaw rate asks (a blend after the point would add
+        blend_s / 2 of turn). The heading is not blended: it follows the plan's ramp.
+        """
+        i = self._find(t)
+        x, u = self._segment_at(self.segments[i], t)
+        half = 0.5 * self.blend_s
+        k = i + 1 if i + 1 < len(self.points) and self.points[i + 1].t - t < half else i
+        lag = t - self.points[k].t
+        if k == 0 or not -half <= lag < half:
+            return x, u
+        xa, ua = self._segment_at(self.segments[k - 1], t)
+        xb, ub = self._segment_at(self.segments[k], t)
+        f = 0.5 + lag / self.blend_s
+        psi = x[5]
+        x = xa + f * (xb - xa)
+        x[5] = psi
+        return x, ua + f * (ub - ua)
+
+    @staticmethod
+    def _segment_at(seg: Segment, t: float) -> tuple[np.ndarray, np.ndarray]:
         times = seg.times
         if len(times) == 1:
             return seg.x_ref[0], seg.u_ref[0]
@@ -283,7 +312,7 @@ def build_reference(
     (the steady wind at t = 0, sheared to the reference altitude). ConfigError naming the point
     for anything the vehicle cannot fly."""
     check_rates(points, limits, speed_max, prefix)
-    ref = PlanReference(points, [], [], altitude0)
+    ref = PlanReference(points, [], [], altitude0, limits.blend_s)
     cache: dict = {}
     segments = []
     for i, a in enumerate(points):
