@@ -23,7 +23,8 @@ tuning:
   passes: 5               # coordinate-grid passes; assumed (spans 1.5 -> 0.09 decades)
   span_decades: 1.5       # initial half-width of each coordinate's grid [log10]; assumed
   shrink: 0.5             # span factor per pass; assumed
-linearisation_passes: 3   # passes linearised at the previous pass's wind (Gauss-Newton); measured on dev flights: max change 1.4 / 0.03 / 8e-5 m/s per pass
+linearisation_chunk_samples: 20000  # samples per batched torch linearisation call; assumed (memory only: ~0.1 GB per call)
+linearisation_passes: 3   # passes, each linearised at the previous pass's causal estimate (the first at w = 0); measured on dev flights: max change 1.4 / 0.03 / 8e-5 m/s per pass
 initial_wind_sigma_mps: 3.0         # m/s, prior std of the initial (mean) wind; assumed (a few m/s: the cases' winds are 0-2 m/s)
 initial_wind_rate_sigma_mps2: 1.0   # m/s^2, prior std of the initial wind slope (integrated_random_walk); assumed (a_MAX of the VT, paper)
 airspeed_floor_mps: 5.0   # m/s, floor of the airspeed that sets the Dryden time scale; as the simulator's frozen-turbulence floor (flight/wind.py)

@@ -94,6 +94,7 @@ class AccelFilterConfig:
                 C.positive(cfg, "initial_wind_rate_sigma_mps2", prefix),
             ),
             airspeed_floor=C.positive(cfg, "airspeed_floor_mps", prefix),
+            chunk=int(C.number(cfg, "linearisation_chunk_samples", prefix, lo=1)),
         )
 
 
