@@ -22,6 +22,7 @@ FLIGHT_DIR = CONF_DIR / "tuning_flights"
 CASE_DIR = CONF_DIR / "case"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 _SIM_SOURCES = ("flight", "vehicle")  # code a cached log depends on (its digest is in the key)
+_NOT_SIM = ("figures.py", "logio.py")  # in those folders, but no part of a simulated flight
 _MEMO: dict[Path, FlightLog] = {}  # logs already read in this process (Hydra's basic launcher
 # runs every trial in one process)
 
@@ -85,7 +86,8 @@ def _source_digest() -> str:
     h = hashlib.sha256()
     for sub in _SIM_SOURCES:
         for path in sorted((PACKAGE_DIR / sub).rglob("*.py")):
-            h.update(path.read_bytes())
+            if path.name not in _NOT_SIM:
+                h.update(path.read_bytes())
     return h.hexdigest()
 
 
