@@ -10,8 +10,8 @@ from ..atomic import write_json
 from ..config import number, to_plain
 from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
-from ..estimation.fit_check import model_fit
 from ..estimation.figures import wind_figure
+from ..estimation.fit_check import model_fit
 from ..evaluation.consistency import estimate_report
 from ..flight.logio import read_log
 from ..flight.sensors import SensorNoise
