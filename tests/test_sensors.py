@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rotorwind.errors import ConfigError, LogFormatError
-from rotorwind.flight.log import FlightLog
+from rotorwind.errors import ConfigError
 from rotorwind.flight.sensors import PAPER_STATE_SIGMA, SensorNoise
 from rotorwind.paths import CONF_DIR
 
@@ -80,17 +79,6 @@ def test_measure_rejects_bad_shapes():
         SensorNoise().measure(np.zeros((5, 11)), np.zeros((5, 3)), np.random.default_rng(0))
     with pytest.raises(ValueError, match="accel_true"):
         SensorNoise().measure(np.zeros((5, 12)), np.zeros((4, 3)), np.random.default_rng(0))
-
-
-def test_state_for_vt():
-    t = np.arange(3) * 0.1
-    state, exact = np.ones((3, 12)), np.zeros((3, 12))
-    log = FlightLog(t, state, np.zeros((3, 3)), np.zeros((3, 4)), state_true=exact)
-    assert SensorNoise().state_for_vt(log) is log.state_true
-    assert SensorNoise(vt_uses_true_state=False).state_for_vt(log) is log.state
-    log.state_true = None
-    with pytest.raises(LogFormatError, match="vt_uses_true_state=false"):
-        SensorNoise().state_for_vt(log)
 
 
 def test_from_omegaconf_group():

@@ -7,7 +7,7 @@ Paper values (MODELING.md section 8, paper's Results section): the KF measures t
 and "standard deviations": they are simulated as sigma and the covariances are R = sigma^2.
 
 A log keeps the noisy state in ``FlightLog.state`` and the exact one in ``state_true``;
-``vt_uses_true_state`` tells the VT runner which one to use (`SensorNoise.state_for_vt`).
+``vt_uses_true_state`` tells the VT which one to read (`estimation.factory.vt_state_used`).
 """
 
 from __future__ import annotations
@@ -18,9 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import check_number, get, number, to_plain
-from ..errors import ConfigError, LogFormatError
+from ..errors import ConfigError
 from ..vehicle.dynamics import STATE_NAMES
-from .log import FlightLog
 
 #: Paper's standard deviations of the 12 measured states (SI units, rad).
 PAPER_STATE_SIGMA = (0.1, 0.1, 0.1, 0.02, 0.02, 0.02, 0.03, 0.03, 0.03, 5.0, 5.0, 50.0)
@@ -94,17 +93,6 @@ class SensorNoise:
         state_noise = rng.standard_normal(state_true.shape) * np.asarray(self.state_sigma)
         accel_noise = rng.standard_normal(accel_true.shape) * self.accel_sigma
         return state_true + state_noise, accel_true + accel_noise
-
-    def state_for_vt(self, log: FlightLog) -> np.ndarray:
-        """The (N, 12) state the VT should use: ``state_true`` or the measured ``state``."""
-        if not self.vt_uses_true_state:
-            return log.state
-        if log.state_true is None:
-            raise LogFormatError(
-                "vt_uses_true_state is set but the log has no state_true (a real flight?); "
-                "set sensors.vt_uses_true_state=false to run the VT on the measured state"
-            )
-        return log.state_true
 
 
 def _state_sigma(values) -> tuple[float, ...]:
