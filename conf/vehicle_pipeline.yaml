@@ -1,11 +1,13 @@
 # One vehicle through the whole pipeline (issue 11, item 5):
-#   python scripts/vehicle_pipeline.py [vehicle=NAME] [out_dir=DIR] [hydra.searchpath=[file://DIR]]
+#   python scripts/vehicle_pipeline.py [vehicle=NAME] [case=NAME] [case.duration_s=S] [out_dir=DIR]
+#       [hydra.searchpath=[file://DIR]]
 # trim at speed_mps -> training data + training (scripts/train.py) -> verification
 # (scripts/verify_surrogates.py) -> a flight (scripts/simulate.py) -> estimation (scripts/estimate.py),
 # every stage its own run of the shipped script with the same vehicle; summary: out_dir/pipeline.json.
 defaults:
   - vehicle: small_fan    # conf/vehicle/NAME.yaml, or DIR/vehicle/NAME.yaml of a user folder on hydra.searchpath
   - controller: lqr       # for the trim check's stability (the flight uses simulate.yaml's own)
+  - case: case3           # the wind flown (at speed_mps): conf/case/ or a user folder; case.* edits are passed on
   - _self_
 
 # m/s, level cruise: the rotor networks' reference point (data.reference.speed_mps) and the
@@ -14,8 +16,6 @@ defaults:
 # -20); assumed.  shrouded_fan: 30 (paper).
 speed_mps: 25.0
 altitude_m: 100.0         # m, flight and reference altitude; paper
-case: case3               # the case whose wind is flown (at speed_mps): conf/case/ or a user folder
-duration_s: null          # s, flight length; null: the case's own
 estimators: [vt, ekf]     # one scripts/estimate.py run each
 target_pct: 1.0           # %, training and verification target per network; paper
 # Where everything goes: checkpoints/ (the exported networks), train/, verify/, flight/,

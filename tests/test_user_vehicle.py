@@ -112,8 +112,8 @@ def test_small_fan_pipeline_end_to_end(tmp_path):
         "vehicle=small_fan",
         f"out_dir={out}",
         "case=cruise",
+        "case.duration_s=6",
         f"hydra.searchpath=[file://{user}]",
-        "duration_s=6",
         "target_pct=100",
         "train_overrides=" + _quoted([*TINY_TRAIN, "logger=csv", "threads=1"]),
         'verify_overrides=["threads=1"]',
@@ -147,6 +147,7 @@ def test_small_fan_pipeline_end_to_end(tmp_path):
         "vehicle=shrouded_fan",
         f"log={out / 'flight' / 'flight.npz'}",
         f"checkpoints={out / 'checkpoints'}",
+        "score_from_s=2",
         f"hydra.run.dir={tmp_path / 'refused'}",
         cwd=tmp_path,
     )

@@ -35,16 +35,21 @@ def _q(value) -> str:
     return "'" + text.replace("\\", "\\\\").replace("'", "\\'") + "'"
 
 
-def _inherited() -> list[str]:
-    """Overrides every stage gets: the vehicle choice and its vehicle.* edits, hydra.searchpath."""
+def _inherited(group: str) -> list[str]:
+    """A config group's choice and its `group.*` edits on the pipeline's command line."""
     from hydra.core.hydra_config import HydraConfig
 
     hc = HydraConfig.get()
-    out = [f"vehicle={hc.runtime.choices['vehicle']}"]
-    out += [o for o in hc.overrides.task if o.lstrip("+~").startswith("vehicle.")]
-    if hc.searchpath:
-        out.append("hydra.searchpath=[" + ",".join(_q(p) for p in hc.searchpath) + "]")
-    return out
+    out = [f"{group}={hc.runtime.choices[group]}"]
+    return out + [o for o in hc.overrides.task if o.lstrip("+~").startswith(f"{group}.")]
+
+
+def _searchpath() -> list[str]:
+    """The pipeline's hydra.searchpath, for every stage (a user's vehicle or case folder)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    sp = HydraConfig.get().searchpath
+    return ["hydra.searchpath=[" + ",".join(_q(p) for p in sp) + "]"] if sp else []
 
 
 def _overrides(cfg: dict, key: str) -> list[str]:
@@ -85,10 +90,9 @@ class Stages:
 
 def _stage_args(cfg: dict, d: dict, speed: float, altitude: float, target: float) -> list:
     """(stage, script, overrides) of every stage after the trim check, in order."""
-    ckpt, at = f"checkpoints={_q(d['checkpoints'])}", f"case.altitude_m={altitude}"
-    flight = [f"case={cfg['case']}", f"case.speed_mps={speed}", at]
-    if cfg.get("duration_s") is not None:
-        flight.append(f"case.duration_s={number(cfg, 'duration_s', lo=0.0, strict_lo=True)}")
+    ckpt = f"checkpoints={_q(d['checkpoints'])}"
+    # the case's wind, flown at the networks' reference point (after the case.* edits: it wins)
+    flight = [*_inherited("case"), f"case.speed_mps={speed}", f"case.altitude_m={altitude}"]
     train = [f"data.reference.speed_mps={speed}", f"data.reference.altitude_m={altitude}"]
     train += [f"target_pct={target}", f"export_dir={_q(d['checkpoints'])}"]
     stages = [
@@ -125,7 +129,7 @@ def run(cfg, out_dir: Path, scripts_dir: Path) -> dict:
     # trim first: a vehicle that cannot fly level at this speed stops before minutes of training
     (trim,) = trim_rows({**cfg, "speeds_mps": [speed], "altitude_m": altitude})
     log.info("trim at %.1f m/s: theta %.2f deg, k %.3f", speed, trim["theta_deg"], trim["k"])
-    st = Stages(scripts_dir, _inherited())
+    st = Stages(scripts_dir, [*_inherited("vehicle"), *_searchpath()])
     for stage, script, args in stages:
         st.run(stage, script, args)
     summary = _summary(cfg, params, trim, d, st.commands)
@@ -148,7 +152,7 @@ def _summary(cfg, params, trim, d, commands) -> dict:
         "out_dir": str(d["summary"].parent),
         "speed_mps": cfg["speed_mps"],
         "altitude_m": cfg["altitude_m"],
-        "case": cfg["case"],
+        "case": cfg["case"].get("name"),
         "trim": trim,
         "checkpoints": str(d["checkpoints"]),
         "training": {
