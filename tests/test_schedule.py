@@ -27,8 +27,9 @@ from rotorwind.surrogate.schedule import (
     ScheduleTable,
     TorchSpline,
     default_spec,
-    node_values,
+    delta_of,
     operating_schedule,
+    trim_point,
 )
 from rotorwind.vehicle.aero import flow, to_body
 from rotorwind.vehicle.params import default_vehicle
@@ -48,34 +49,67 @@ def shipped(params):
 
 @pytest.fixture(scope="module")
 def schedule(params, shipped):
-    return operating_schedule(params, shipped.controls_ref.tolist())
+    return operating_schedule(params, shipped)
 
 
-@pytest.mark.parametrize("speed", [1.25, 13.75, 21.25, 43.75])
-def test_scheduled_quantities_match_a_direct_trim_off_the_nodes(params, shipped, schedule, speed):
-    direct = node_values(params, speed, 100.0, shipped.controls_ref.tolist(), 1e-5)
-    got = schedule.values(speed)
-    # Measured (2.5 m/s nodes): worst over the midpoints 1.25..43.75 m/s 1.1e-5 rad (controls),
-    # 5.2e-7 (rate), 1.9e-6 (control derivatives), 1.2e-6 (Delta), at 43.75 m/s.
-    for name, tol in (("controls", 5e-5), ("rate", 2e-6), ("control", 1e-5), ("delta", 5e-6)):
-        np.testing.assert_allclose(got[name], getattr(direct, name), rtol=0, atol=tol)
-    assert got["alpha"] == pytest.approx(direct.alpha, abs=5e-5)
+@pytest.mark.parametrize(
+    ("speed", "climb"),
+    [
+        (1.25, 0.0),
+        (13.75, 0.0),
+        (21.25, 0.0),
+        (43.75, 0.0),
+        (6.25, -2.0),
+        (18.0, 3.0),
+        (21.25, -1.0),
+        (41.25, 3.0),
+    ],
+)
+def test_scheduled_quantities_match_a_direct_trim_off_the_nodes(
+    params, shipped, schedule, speed, climb
+):
+    """Between the speed nodes and the tabulated climbs: the schedule at the direct trim's own
+    (V, alpha) against the quantities computed at that trim (scalar derivative path)."""
+    spec = default_spec()
+    direct = trim_point(params, speed, climb, 100.0, shipped.controls_ref.tolist(), 1e-5)
+    got = schedule.values(speed, direct.alpha)
+    # Measured (2.5 m/s nodes, 5 climbs up to 5 m/s or 20 deg): worst over 1.25..43.75 m/s and
+    # climbs -3..4.5 m/s: 5.2e-4 rad controls, 5.9e-6 rate, 7.1e-5 control derivatives, 5.7e-5
+    # Delta, all at 1.25 m/s (hover side); from 6 m/s up < 7e-5, 8e-7, 9e-6, 9e-6.
+    tols = (("controls", 2e-3), ("rate", 2e-5), ("control", 3e-4), ("delta", 2e-4))
+    if speed > 5:
+        tols = (("controls", 3e-4), ("rate", 3e-6), ("control", 3e-5), ("delta", 3e-5))
+    ref = {
+        "controls": direct.controls,
+        "rate": direct.rate,
+        "control": direct.control,
+        "delta": delta_of(direct, shipped, spec.delta_against),
+    }
+    for name, tol in tols:
+        np.testing.assert_allclose(got[name], ref[name], rtol=0, atol=tol, err_msg=name)
 
 
 def test_schedule_at_30_mps_is_the_networks_stored_constants(shipped, schedule):
+    """The level 30 m/s node is where the networks' constants were taken: the same numbers."""
     v = schedule.values(30.0)
     assert np.array_equal(v["controls"], shipped.controls_ref.numpy())
     assert np.array_equal(v["rate"], shipped.rotor_rate_derivatives.numpy())
     assert np.array_equal(v["control"], shipped.rotor_control_derivatives.numpy())
-    assert np.array_equal(v["delta"], np.zeros(6))
+    # Delta there is only the networks' own error at that trim (analytic minus NN), < 1e-4
+    an = trim_point(default_vehicle(), 30.0, 0.0, 100.0, shipped.controls_ref.tolist(), 1e-5)
+    np.testing.assert_allclose(v["delta"], delta_of(an, shipped, "coefficient_set"), atol=1e-15)
+    assert np.array_equal(delta_of(an, shipped, "analytic"), np.zeros(6))
 
 
-def _constant_table(table: ScheduleTable, i: int) -> ScheduleTable:
-    """The table with every node equal to node i: the spline is then that node's constants."""
-    n = len(table.speeds)
-    rep = {k: np.repeat(getattr(table, k)[i : i + 1], n, 0) for k in ("alpha", "controls")}
-    rep.update({k: np.repeat(getattr(table, k)[i : i + 1], n, 0) for k in ("rate", "control")})
-    rep["delta"] = np.repeat(table.delta[i : i + 1], n, 0)
+def _constant_table(table: ScheduleTable, i: int, delta) -> ScheduleTable:
+    """The table with every trim equal to level trim i (and the given Delta): the schedule is
+    then that trim's constants at every (V, alpha)."""
+    j = table.level
+    rep = {}
+    for k in ("alpha", "climbs", "controls", "rate", "control"):
+        v = getattr(table, k)
+        rep[k] = np.broadcast_to(v[i : i + 1, j : j + 1], v.shape).copy()
+    rep["delta"] = np.broadcast_to(np.asarray(delta), table.delta.shape).copy()
     return dataclasses.replace(table, **rep)
 
 
@@ -143,9 +177,10 @@ def test_spline_matches_scipy_and_its_derivative():
 def test_g_nn_gradcheck_through_the_interpolation(params, shipped):
     """Airspeeds across several spline intervals (and near the 30 m/s knot)."""
     model = network_model(params, shipped)
-    speeds = torch.tensor([8.0, 17.4, 24.99, 30.0, 31.3, 41.0], dtype=torch.float64)
+    speeds = torch.tensor([1.0, 8.0, 17.4, 24.99, 30.0, 31.3, 41.0], dtype=torch.float64)
     x = torch.zeros(len(speeds), 12, dtype=torch.float64)
     x[:, 0], x[:, 4] = speeds, -0.01 * speeds
+    x[:, 2] = torch.tensor([0.5, -1.0, 2.0, 0.0, 3.0, -2.0, 1.0], dtype=torch.float64)
     u = shipped.controls_ref.expand(len(speeds), 4).clone()
     w = torch.tensor([[0.7, -0.4, 0.9]], dtype=torch.float64).repeat(len(speeds), 1)
     w.requires_grad_(True)
@@ -171,9 +206,11 @@ def test_schedule_spec_validation():
 def test_analytic_coefficient_set_uses_the_same_schedule(params):
     an = AnalyticCoefficientSet(params)
     loads = NetworkLoads(params, an)
-    assert loads.schedule is operating_schedule(params, an.controls_ref.tolist())
-    # the analytic set's reference controls are the 30 m/s trim, as the networks'
-    assert loads.schedule.table.delta[list(loads.schedule.table.speeds).index(30.0)].max() == 0
+    assert loads.schedule is operating_schedule(params, an)
+    # the analytic set's reference controls are the 30 m/s trim, as the networks': Delta is
+    # exactly zero there, whichever reference Delta is taken against
+    t = loads.schedule.table
+    assert np.array_equal(t.delta[list(t.speeds).index(30.0), t.level], np.zeros(6))
 
 
 def _level_flight(speed, duration, wind):
@@ -211,3 +248,37 @@ def test_level_flight_at_18_mps_estimated_without_bias(params, shipped):
     (e,) = est.estimate_batch(stack_logs(log, "state_true", "accel"))
     err = e.wind[e.t >= 4.0].mean(0) - wind
     assert np.abs(err).max() < 0.03, err
+
+
+def _trim_residual(params, coefs, schedule, speed, climb):
+    """Specific force of the network model minus the analytic model's at a steady climb trim
+    (zero rates, the trim's controls) [m/s^2]."""
+    from rotorwind.surrogate.schedule import _trim
+    from rotorwind.vehicle.dynamics import AnalyticLoads, VehicleModel
+
+    truth = VehicleModel(params, AnalyticLoads(params))
+    tr = _trim(truth, speed, climb, 100.0)
+    wind = (0.0, 0.0, climb)
+    _, a_true, _ = truth.evaluate(tr.state, tr.controls, wind)
+    model = VehicleModel(params, NetworkLoads(params, coefs, schedule=schedule))
+    g = model.specific_force(
+        torch.tensor(tr.state, dtype=torch.float64),
+        torch.tensor(tr.controls, dtype=torch.float64),
+        torch.tensor(wind, dtype=torch.float64),
+    )
+    return g.numpy() - np.asarray(a_true)
+
+
+@pytest.mark.parametrize(("speed", "climb"), [(18.0, 3.0), (38.0, -3.0), (11.0, 2.0)])
+def test_climb_trim_reproduced_and_the_level_only_schedule_is_not(params, speed, climb):
+    """Analytic coefficient set: at a climb trim between the nodes the scheduled model gives the
+    analytic specific force (measured <= 2e-6 m/s^2); the airspeed-only schedule
+    (climb_points: 1) misses it by 0.01-0.05 m/s^2 (measured at 20 and 40 m/s, 3 m/s climb:
+    0.013, 0.053 on a_z), a 0.03-0.14 m/s wind bias."""
+    an = AnalyticCoefficientSet(params)
+    full = operating_schedule(params, an)
+    level = operating_schedule(params, an, dataclasses.replace(default_spec(), climb_points=1))
+    r_full = _trim_residual(params, an, full, speed, climb)
+    r_level = _trim_residual(params, an, level, speed, climb)
+    assert np.abs(r_full).max() < 2e-5, r_full
+    assert np.abs(r_level).max() > 5e-3, r_level

@@ -73,20 +73,19 @@ class NetworkLoads:
 
     def _rotor(self, f, gamma, rates, ctrl, rows, want):
         """The six rotor coefficients in body axes (only `rows` right when want is set)."""
-        a, c, d_rate, d_ctrl = self.schedule.terms(f.V, f.alpha, rows)
+        x = torch.cat([rates / self.params.rotor.omega, ctrl], -1)
+        a, fixed = self.schedule.terms(f.V, f.alpha, x, rows)
         nn = self.coefs.rotor(f.alpha, gamma, want)
         # At the trim of the sample's (V, alpha) the rotor is NN + Delta at its controls u*;
         # that trim's cyclic loads are fixed in body axes (the swash plate does not turn with
-        # the sideslip): `a` takes them out before the rotation by beta_h, `c` puts them back
-        # unrotated, and the control deviations' loads D_ctrl (u - u*) are body-fixed as well.
+        # the sideslip): `a` takes them out before the rotation by beta_h, `fixed` puts them
+        # back unrotated with the rate and control deviations' loads (body-fixed as well).
         if len(rows) == 6:
             flow_part = (nn + a).unbind(-1)
         else:  # forces only: the moments are neither read nor rotated into the forces
             zero = torch.zeros_like(a[..., 0])
             flow_part = (*(nn[..., :3] + a).unbind(-1), zero, zero, zero)
-        rot = torch.stack(to_body(*flow_part, f)[: len(rows)], -1)
-        rot = rot + ((rates / self.params.rotor.omega).unsqueeze(-1) * d_rate).sum(-2)
-        return rot + (ctrl.unsqueeze(-1) * d_ctrl).sum(-2) + c
+        return torch.stack(to_body(*flow_part, f)[: len(rows)], -1) + fixed
 
     def __call__(self, ur, vr, wr, p, q, r, dA, dB, dC, dP, moments: bool = True):
         """Body loads (X, Y, Z, L, M, N) and aux.  moments=False: only the forces are right

@@ -288,20 +288,24 @@ class TorchSpline:
         self.lo, self.hi = float(x[0]), float(x[-1])
         self._subsets = {}
 
+    def _tables(self, channels):
+        """Per power, the (n-1, k) coefficients of the wanted channels (cached, contiguous):
+        four index_selects give contiguous (N, k) blocks for Horner's rule (one gather of all
+        four powers, sliced, was ~5x slower for 74 channels: strided passes over MBs)."""
+        if channels not in self._subsets:
+            c = self.coef if channels is None else self.coef[..., list(channels)]
+            self._subsets[channels] = [c[:, p].contiguous() for p in range(4)]
+        return self._subsets[channels]
+
     def __call__(self, x: torch.Tensor, channels=None) -> torch.Tensor:
         """(..., m) values at x (...,); `channels`: a tuple of the columns to evaluate."""
         xc = x.clamp(self.lo, self.hi)
         i = torch.bucketize(xc.detach(), self.inner, right=True)
-        t = (xc - self.knots[i]).unsqueeze(-1)
-        if channels is None:
-            c = self.coef
-        else:
-            if channels not in self._subsets:
-                idx = torch.tensor(channels, dtype=torch.long)
-                self._subsets[channels] = self.coef[..., idx].contiguous()
-            c = self._subsets[channels]
-        c = c[i]  # (..., 4, m)
-        return ((c[..., 0, :] * t + c[..., 1, :]) * t + c[..., 2, :]) * t + c[..., 3, :]
+        t = (xc - self.knots[i]).reshape(-1, 1)
+        i = i.reshape(-1)
+        c3, c2, c1, c0 = (torch.index_select(c, 0, i) for c in self._tables(channels))
+        y = ((c3 * t + c2) * t + c1) * t + c0
+        return y.reshape(*x.shape, y.shape[-1])
 
 
 def _poly_through(d: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -322,97 +326,138 @@ def _poly_through(d: np.ndarray, y: np.ndarray) -> np.ndarray:
 class Surface:
     """f(V, alpha) of K channels: per speed node a polynomial in d_alpha = alpha - alpha*(V)
     through the climb trims, and a cubic spline in V of alpha*, the clamp range and the
-    polynomial coefficients."""
+    polynomial coefficients; plus E channels `extra` (n, E) that depend on V only, in the same
+    spline (one gather per call)."""
 
-    def __init__(self, table: ScheduleTable, values: np.ndarray):
+    def __init__(self, table: ScheduleTable, values: np.ndarray, extra=None):
         n, m, K = values.shape
         j0 = table.level
         a0 = table.alpha[:, j0]
         d = table.alpha - a0[:, None]
         polys = np.stack([_poly_through(d[i], values[i]) for i in range(n)])  # (n, m, K)
         cols = [a0[:, None], d.min(1, keepdims=True), d.max(1, keepdims=True)]
-        self.spline = TorchSpline(table.speeds, np.concatenate(cols + [polys.reshape(n, -1)], 1))
-        self.m, self.K = m, K
+        cols.append(polys.reshape(n, -1))
+        extra = np.zeros((n, 0)) if extra is None else np.asarray(extra)
+        self.spline = TorchSpline(table.speeds, np.concatenate(cols + [extra], 1))
+        self.m, self.K, self.E = m, K, extra.shape[1]
         self._idx = {}
 
-    def __call__(self, V: torch.Tensor, alpha: torch.Tensor, columns=None) -> torch.Tensor:
+    def __call__(self, V: torch.Tensor, alpha: torch.Tensor, columns=None, extra=()):
         """(..., k) at airspeed V [m/s] and angle of attack alpha [rad] (...,); `columns`: a
-        tuple of the k channels wanted (None: all K)."""
+        tuple of the k channels wanted (None: all K).  With `extra` (a tuple of e V-only
+        channels) returns ((..., k), (..., e))."""
         cols = tuple(range(self.K)) if columns is None else tuple(columns)
-        if cols not in self._idx:
+        key = (cols, tuple(extra))
+        if key not in self._idx:
             idx = (0, 1, 2) + tuple(3 + p * self.K + c for p in range(self.m) for c in cols)
-            self._idx[cols] = None if columns is None else idx
-        s = self.spline(V, self._idx[cols])
+            self._idx[key] = idx + tuple(3 + self.m * self.K + e for e in extra)
         k = len(cols)
-        d = torch.maximum(torch.minimum(alpha - s[..., 0], s[..., 2]), s[..., 1]).unsqueeze(-1)
-        poly = s[..., 3:]
-        y = poly[..., (self.m - 1) * k :]
+        # one split, not many slices: each slice's backward would fill a zero tensor of the
+        # whole output (the split's backward is one concatenation)
+        sizes = [1, 1, 1] + [k] * self.m + [len(extra)]
+        a0, lo, hi, *poly, rest = torch.split(self.spline(V, self._idx[key]), sizes, -1)
+        d = torch.maximum(torch.minimum(alpha.unsqueeze(-1) - a0, hi), lo)
+        y = poly[-1]
         for p in range(self.m - 2, -1, -1):
-            y = y * d + poly[..., p * k : (p + 1) * k]
-        return y
+            y = y * d + poly[p]
+        return (y, rest) if extra else y
 
 
-def _packed(table: ScheduleTable) -> np.ndarray:
-    """Per trim the combinations the loads need, (n, m, 54): the flow-part offset
-    a = Delta - cyc, the body-fixed offset c = cyc - D_ctrl u*, D_rate (3x6), D_ctrl (4x6),
-    where cyc = D_ctrl[:, :2] u*[:2] are the trim cyclic's loads (body-fixed, `NetworkLoads`)."""
-    ctrl, u = table.control, table.controls
-    cyc = np.einsum("...ij,...j->...i", ctrl[..., :2], u[..., :2])
-    a = table.delta - cyc
-    c = cyc - np.einsum("...ij,...j->...i", ctrl, u)
-    lead = u.shape[:-1]
-    rate_t = np.swapaxes(table.rate, -1, -2).reshape(*lead, 18)  # (3, 6): input-major
-    ctrl_t = np.swapaxes(ctrl, -1, -2).reshape(*lead, 24)  # (4, 6)
-    return np.concatenate([a, c, rate_t, ctrl_t], -1)
+ZERO_TOL = 1e-10  # -, a derivative below this at every trim is zero by symmetry (measured
+# noise of the centred differences on those entries <= 7e-13; the smallest live one is 3e-5)
 
 
-NAMED = {"controls": (4,), "rate": (6, 3), "control": (6, 4), "delta": (6,)}
+def _offsets(table: ScheduleTable) -> np.ndarray:
+    """Per trim (n, m, 12): the flow-part offset a = Delta - cyc and the body-fixed offset
+    b = cyc - D u*, with D = D_ctrl of the level trim at that speed and cyc = D[:, :2] u*[:2],
+    the trim cyclic's loads (body-fixed, `NetworkLoads`).  With the level D the loads are
+    NN + Delta at every trim of the table (at zero sideslip), climbs included."""
+    D = table.control[:, table.level][:, None]  # (n, 1, 6, 4)
+    u = table.controls
+    cyc = np.einsum("...ij,...j->...i", D[..., :2], u[..., :2])
+    b = cyc - np.einsum("...ij,...j->...i", D, u)
+    return np.concatenate([table.delta - cyc, b], -1)
+
+
+def _derivative_entries(table: ScheduleTable):
+    """The live (input, row) entries of [D_rate | D_ctrl] at the level trims: (n, L) values,
+    input index into (p, q, r)/Omega + (dA, dB, dC, dP), row index into the six coefficients."""
+    j0 = table.level
+    D = np.concatenate([table.rate[:, j0], table.control[:, j0]], -1)  # (n, 6, 7)
+    live = np.argwhere(np.abs(D).max(0) > ZERO_TOL)  # (L, 2): (row, input)
+    return D[:, live[:, 0], live[:, 1]], live[:, 1], live[:, 0]
 
 
 class OperatingSchedule:
-    """The scheduled rotor terms at each sample's (V, alpha), in torch (see module doc)."""
+    """The scheduled rotor terms at each sample's (V, alpha), in torch (see module doc).
+
+    Offsets a, b: polynomials in d_alpha per speed node (Surface); the derivatives D_rate,
+    D_ctrl: level trims, cubic spline in V (their change with the climb multiplies u - u*, a
+    second-order term).  Entries zero by symmetry are not evaluated."""
 
     def __init__(self, table: ScheduleTable):
         self.table = table
-        self.surface = Surface(table, _packed(table))
+        off = _offsets(table)
+        self.offset_rows = np.flatnonzero(np.abs(off).max((0, 1)) > 0)  # of the 12
+        values, inputs, rows = _derivative_entries(table)
+        self.offsets = Surface(table, off[..., self.offset_rows], values)
+        self.d_inputs, self.d_rows = inputs, rows
         n, m = table.alpha.shape
-        named = [getattr(table, k).reshape(n, m, -1) for k in NAMED]
+        named = [getattr(table, k).reshape(n, m, -1) for k in ("controls", "delta")]
         self.named = Surface(table, np.concatenate(named, -1))
-        self.level_alpha = TorchSpline(table.speeds, table.alpha[:, table.level : table.level + 1])
-        self._columns = {}
+        j0 = table.level
+        level = [table.alpha[:, j0 : j0 + 1], table.rate[:, j0].reshape(n, -1)]
+        self.level = TorchSpline(
+            table.speeds, np.concatenate(level + [table.control[:, j0].reshape(n, -1)], 1)
+        )
+        self._plans = {}
 
-    def terms(self, V: torch.Tensor, alpha: torch.Tensor, rows=(0, 1, 2, 3, 4, 5)):
-        """At airspeed V [m/s] and angle of attack alpha [rad] (...,), for the coefficient rows
-        `rows` (r of them): a (..., r) flow-part offset, c (..., r) body-fixed offset, D_rate
-        (..., 3, r) per (p, q, r)/Omega, D_ctrl (..., 4, r) per rad.  Rotor coefficients are
-        then to_body(R + a) + rates/Omega @ D_rate + controls @ D_ctrl + c."""
-        rows = tuple(rows)
-        if rows not in self._columns:
-            cols = list(rows) + [6 + i for i in rows]
-            cols += [12 + 6 * j + i for j in range(3) for i in rows]
-            cols += [30 + 6 * j + i for j in range(4) for i in rows]
-            self._columns[rows] = None if rows == tuple(range(6)) else tuple(cols)
-        y = self.surface(V, alpha, self._columns[rows])
-        r = len(rows)
-        a, c = y[..., :r], y[..., r : 2 * r]
-        rate = y[..., 2 * r : 5 * r].unflatten(-1, (3, r))
-        ctrl = y[..., 5 * r :].unflatten(-1, (4, r))
-        return a, c, rate, ctrl
+    def _plan(self, rows):
+        """Which offset columns and derivative entries feed `rows`, and their scatter."""
+        if rows not in self._plans:
+            r = len(rows)
+            pos = {row: k for k, row in enumerate(rows)}
+            off = [(k, o) for k, o in enumerate(self.offset_rows) if o % 6 in pos]
+            cols = tuple(k for k, _ in off)
+            scat = torch.zeros(len(off), 2 * r, dtype=torch.float64)  # -> (a | b) of rows
+            for i, (_, o) in enumerate(off):
+                scat[i, (o // 6) * r + pos[o % 6]] = 1.0
+            ent = [e for e in range(len(self.d_rows)) if self.d_rows[e] in pos]
+            dscat = torch.zeros(len(ent), r, dtype=torch.float64)
+            for i, e in enumerate(ent):
+                dscat[i, pos[self.d_rows[e]]] = 1.0
+            inputs = torch.tensor(self.d_inputs[ent], dtype=torch.long)
+            self._plans[rows] = (cols, scat, tuple(ent), inputs, dscat)
+        return self._plans[rows]
+
+    def terms(self, V: torch.Tensor, alpha: torch.Tensor, x: torch.Tensor, rows=(0, 1, 2, 3, 4, 5)):
+        """At airspeed V [m/s], angle of attack alpha [rad] (...,) and inputs x (..., 7) =
+        ((p, q, r)/Omega, dA, dB, dC, dP), for the coefficient rows `rows` (r of them):
+        a (..., r), the flow-part offset, and the body-fixed part b + D x (..., r).  Rotor
+        coefficients are then to_body(R + a) + b + D x."""
+        cols, scat, ent, inputs, dscat = self._plan(tuple(rows))
+        ab, D = self.offsets(V, alpha, cols, ent)
+        a, b = torch.split(ab @ scat, len(rows), -1)
+        return a, b + (D * x[..., inputs]) @ dscat
 
     def values(self, V, alpha=None) -> dict:
         """The scheduled quantities at (V, alpha) (numpy, for checks; alpha None: the level
-        trim's): controls (..., 4), rate (..., 6, 3), control (..., 6, 4), delta (..., 6)."""
+        trim's): controls (..., 4) and delta (..., 6) at (V, alpha); rate (..., 6, 3) and
+        control (..., 6, 4) of the level trim at V (what the loads use)."""
         V = torch.as_tensor(np.asarray(V, dtype=float))
-        a_level = self.level_alpha(V)[..., 0]
-        alpha = a_level if alpha is None else torch.as_tensor(np.asarray(alpha, dtype=float))
         with torch.no_grad():
-            y = self.named(V, alpha).numpy()
-        out, i = {"alpha_level": a_level.numpy()}, 0
-        for name, shape in NAMED.items():
-            k = int(np.prod(shape))
-            out[name] = y[..., i : i + k].reshape(*y.shape[:-1], *shape)
-            i += k
-        return out
+            lev = self.level(V).numpy()
+            a_level = lev[..., 0]
+            alpha = a_level if alpha is None else np.asarray(alpha, dtype=float)
+            y = self.named(V, torch.as_tensor(alpha)).numpy()
+        lead = y.shape[:-1]
+        return {
+            "alpha_level": a_level,
+            "controls": y[..., :4],
+            "delta": y[..., 4:],
+            "rate": lev[..., 1:19].reshape(*lead, 6, 3),
+            "control": lev[..., 19:].reshape(*lead, 6, 4),
+        }
 
 
 _SCHEDULES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
