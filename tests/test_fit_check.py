@@ -183,7 +183,7 @@ def vt_fits():
 def test_alarm_silent_on_correct_log(vt_fits):
     fit = vt_fits[1.0]
     assert fit["fits"] and not fit["alarm"]
-    assert fit["max_abs_z"] < 1.0  # measured TBD
+    assert fit["max_abs_z"] < 1.0  # measured 0.12 (q_dot -0.0012 rad/s^2)
 
 
 @pytest.mark.slow
@@ -191,7 +191,8 @@ def test_alarm_fires_on_wrong_mass(vt_fits, caplog):
     fit = vt_fits[1.1]
     assert fit["alarm"] and fit["worst"]["channel"] == "q_dot"
     # the wind absorbs the force error (accelerometer fitted), the pitching moment does not:
-    # measured q_dot residual TBD rad/s^2 (0.31 on 30 s flights of seeds 11, 12)
+    # measured q_dot residual 0.310 rad/s^2, |z| 30.5 (0.31 on 30 s flights of seeds 11, 12);
+    # the accelerometer residual stays at 0.0021 m/s^2
     assert fit["worst"]["residual"] == pytest.approx(0.31, rel=0.2)
     assert fit["channels"]["accel_z"]["max_abs_residual"] < 0.01
     fc.warn_if_unfit(fit, "VT")

@@ -231,6 +231,16 @@ def tabulate(biases: dict, spec: BudgetSpec) -> dict:
     return {"target_bias_mps": spec.target, "estimators": table, "raw_bias_mps": biases}
 
 
+def tolerance(entry: dict) -> str:
+    """'±x unit', or why there is no limit (no bias: the estimator does not read it)."""
+    tol, unit = entry["tolerance"], entry["tolerance_unit"]
+    if tol is None:
+        return "no bias (not read)"
+    if (unit == "%" and tol > 100) or (unit != "%" and tol > 1):
+        return f"not limiting (> {100 if unit == '%' else 1} {unit})"
+    return f"±{tol:.2g} {unit}"
+
+
 def markdown(result: dict) -> str:
     """The budget as a markdown table (one row per error source and estimator)."""
     target = result["target_bias_mps"]
@@ -259,6 +269,6 @@ def markdown(result: dict) -> str:
             e = result["estimators"][n]["sources"][src]
             slope = ", ".join(f"{v:+.3f}" for v in e["slope"])
             nl = "-" if e["nonlinearity"] is None else f"{e['nonlinearity']:.2f}"
-            tol = "-" if e["tolerance"] is None else f"{e['tolerance']:.2g} {e['tolerance_unit']}"
-            lines.append(f"| {src} | {n} | {slope} | {e['unit']} | {nl} | ±{tol} |{alarm(n, src)}")
+            cells = f"| {src} | {n} | {slope} | {e['unit']} | {nl} | {tolerance(e)} |"
+            lines.append(cells + alarm(n, src))
     return "\n".join(lines) + "\n"
