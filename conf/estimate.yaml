@@ -1,8 +1,8 @@
-# python scripts/estimate.py log=PATH estimator=vt|ekf hydra.run.dir=DIR
+# python scripts/estimate.py log=PATH estimator=smoother|ekf_accel|vt|ekf hydra.run.dir=DIR
 defaults:
   - vehicle: shrouded_fan
   - sensors: paper
-  - estimator: vt
+  - estimator: smoother  # offline logs: the fixed-interval smoother (issue 12; 12-seed case-3 rmse 0.57/0.60/0.43 x the VT's on the measured state)
   - fit_check: default   # bias alarm thresholds (conf/fit_check/default.yaml)
   - _self_
 
