@@ -215,8 +215,8 @@ def test_a_short_plan_flies_end_to_end_and_meets_the_goal(tmp_path):
     (ramp,) = summary["plan"]["ramps"]
     err = ramp["max_abs_error"]
     assert ramp["goal_met"] and ramp["window_s"] == [10.0, 14.0]
-    assert err["speed_mps"] == pytest.approx(0.39, abs=0.05)  # measured 0.3894; goal 1 m/s
-    assert err["heading_deg"] == pytest.approx(2.20, abs=0.05)  # measured 2.203; goal 3 deg
+    assert err["speed_mps"] == pytest.approx(0.31, abs=0.05)  # measured 0.3060; goal 1 m/s
+    assert err["heading_deg"] == pytest.approx(2.21, abs=0.05)  # measured 2.214; goal 3 deg
     assert summary["plan"]["points"][2] == pytest.approx(pt(7.0, 22.0, 30.0), abs=1e-12)
     assert summary["lqr_refreshes"] > 20  # rescheduled along the way (measured 52)
     log = FlightLog.load(tmp_path / "flight.npz")

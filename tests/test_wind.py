@@ -391,3 +391,35 @@ def test_linear_shear_and_shear_is_not_in_the_time_samples():
     assert wind.shear == ShearWind(100.0, (1.0, 0.0, 0.0), gradient=(0.02, 0.0, 0.01))
     assert wind.shear.at_altitude(150.0) == pytest.approx((2.0, 0.0, 0.5), abs=1e-15)
     assert np.array_equal(wind.sample(np.zeros(2), None), [[0.5, 0, 0], [0.5, 0, 0]])
+
+
+# --------------------------------------------------------------------------- along a plan's path
+
+
+def _turb_wind():
+    return CompositeWind((SteadyWind((1.0, 1.0, -1.0)), DrydenTurbulence(SIGMA, SCALE, V)))
+
+
+def test_along_a_straight_path_north_is_the_plain_record():
+    """Constant speed V0 and heading north: tau = t, the record of `sample` (same draws)."""
+    t = grid(20.0, 100.0)
+    plain = _turb_wind().sample(t, np.random.default_rng(5))
+    along = _turb_wind().sample_along(t, np.random.default_rng(5), V * t, np.zeros(t.size))
+    assert np.max(np.abs(along - plain)) < 1e-12  # measured ~1e-16 (tau round-off)
+
+
+def test_along_a_path_turns_with_the_heading_and_slows_with_the_speed():
+    """Heading east: north = -lateral, east = longitudinal. Half the speed: the record at t/2."""
+    t = grid(20.0, 100.0)
+    turb = DrydenTurbulence(SIGMA, SCALE, V)
+    rec = turb.sample(grid(40.0, 100.0), np.random.default_rng(5))
+    east = CompositeWind((turb,)).sample_along(
+        t, np.random.default_rng(5), V * t, np.full(t.size, np.pi / 2)
+    )
+    n = t.size
+    assert np.max(np.abs(east - np.stack([-rec[:n, 1], rec[:n, 0], rec[:n, 2]], 1))) < 1e-12
+    slow = CompositeWind((turb,)).sample_along(
+        t, np.random.default_rng(5), 0.5 * V * t, np.zeros(n)
+    )
+    assert np.max(np.abs(slow[::2] - rec[: (n + 1) // 2])) < 1e-12
+    assert np.max(np.abs(slow[1::2] - 0.5 * (rec[: n // 2] + rec[1 : n // 2 + 1]))) < 1e-12

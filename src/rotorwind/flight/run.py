@@ -139,7 +139,15 @@ def fly(setup: Setup, progress: bool = True) -> Flight:
     )
     wind = build_wind(case.wind, case.speed, case.altitude, speed_at=speed_at)
     n_steps = round(case.duration / sim.dt)
-    wind_half = wind.sample(np.arange(2 * n_steps + 1) * (sim.dt / 2), wind_rng)
+    times = np.arange(2 * n_steps + 1) * (sim.dt / 2)
+    if ref is None:
+        wind_half = wind.sample(times, wind_rng)
+    else:  # turbulence frozen along the plan's path (wind.py docstring)
+        cmd = ref.command(times)
+        distance = np.concatenate(
+            [[0.0], np.cumsum(0.5 * (cmd[1:, 0] + cmd[:-1, 0]) * np.diff(times))]
+        )
+        wind_half = wind.sample_along(times, wind_rng, distance, cmd[:, 1])
     wind_left = wind_half[2::2] + left_limit_correction(wind, n_steps, sim.dt)
     with tqdm(
         total=n_steps,

@@ -48,13 +48,15 @@ turbulence forms at once) raises `ConfigError` naming the full dotted key, e.g.
 Dryden turbulence is modelled as frozen turbulence convected past the vehicle at its airspeed V,
 with the longitudinal form on the north axis and the lateral/vertical form on east and down: this
 is exact for flight along north (the paper's cases fly level, and set sigma per inertial axis).
-A flight plan does not change this (documented approximation): the record is generated once, in
-inertial axes, at the case's initial speed. After a turn to east the north axis carries the
-longitudinal form while the flight's longitudinal axis is east; with equal sigma and L on the
-horizontal axes (cases 3 and the manoeuvre cases) the per-axis variance is still right and only
-the spectral shape of the two horizontal axes is exchanged (Phi_u against Phi_v, the same area).
-At another speed V' the time scale L/V is off by V/V' (a 30 -> 15 m/s deceleration: the true
-record would be twice as slow); the variance is unchanged.
+With a flight plan the turbulence follows the plan's path instead (`CompositeWind.sample_along`):
+the record is generated in path axes (longitudinal along the track, lateral to its right,
+vertical) on a grid of convected time tau = s / V0 (s: flown distance along the plan's reference
+speed, V0: the filters' speed) and read at tau(t), then rotated from the track heading psi(t)
+into NED. A deceleration therefore slows the record down and a turn turns the longitudinal form
+with the track. What stays approximate: distance is the reference ground distance (not the air
+distance: off by the mean wind, 1 m/s in 15-40 m/s), the path's curvature is ignored (a 90 deg turn
+at 25 m/s has a radius of 240 m against L = 100 m), and per-axis sigma and L are read as
+(longitudinal, lateral, vertical), which for flight north is the inertial reading above.
 
 The 1-cosine gust spans `length_m` of flown distance; its duration is length_m / V with V the
 reference ground speed at t0_s (`speed_at(t0_s)` of `build_wind`: the case speed, or the plan's
@@ -487,6 +489,19 @@ class CompositeWind:
             total = total + part.sample(t, rng)
         return total
 
+    def sample_along(self, t: np.ndarray, rng, distance: np.ndarray, heading: np.ndarray):
+        """(len(t), 3) [m/s] along a flight plan's path: as `sample`, but each Dryden part
+        frozen in space along the flown distance [m] (distance(t), increasing) and turned with
+        the track heading [rad] (heading(t)); see the module docstring."""
+        t = _times(t)
+        total = np.zeros((t.size, 3))
+        for part in self.parts:
+            if isinstance(part, DrydenTurbulence):
+                total = total + _along_path(part, t, rng, np.asarray(distance), np.asarray(heading))
+            else:
+                total = total + part.sample(t, rng)
+        return total
+
     def psd(self, omega: np.ndarray) -> np.ndarray:
         """(len(omega), 3): sum of the stochastic parts' one-sided PSDs (deterministic parts add
         only DC/line content, not a continuous spectrum)."""
@@ -496,6 +511,17 @@ class CompositeWind:
             if hasattr(part, "psd"):
                 total = total + part.psd(omega)
         return total
+
+
+def _along_path(turb: DrydenTurbulence, t, rng, distance, heading) -> np.ndarray:
+    """Dryden record in path axes read at convected time tau = s / V0, rotated to NED."""
+    dt = _uniform_step(t)
+    tau = (distance - distance[0]) / turb.speed_mps + t[0]
+    grid = t[0] + np.arange(int(math.ceil((tau[-1] - t[0]) / dt)) + 2) * dt
+    rec = turb.sample(grid, rng)  # (longitudinal, lateral, vertical) along the path
+    lon, lat, down = (np.interp(tau, grid, rec[:, k]) for k in range(3))
+    c, s = np.cos(heading), np.sin(heading)
+    return np.stack([c * lon - s * lat, s * lon + c * lat, down], axis=1)
 
 
 # --------------------------------------------------------------------------- config
