@@ -257,6 +257,7 @@ class NetworkCoefficientSet:
             for g in GROUPS
         }
         self._subsets = {}
+        self._fused_cache = {}
         self.names = {g: NAMES[g] for g in GROUPS}
         self.max_errors = {
             c["name"]: c.get("max_err_pct")
@@ -275,7 +276,52 @@ class NetworkCoefficientSet:
             self._subsets[key] = (live, params)
         return self._subsets[key]
 
+    def _fused(self, group, outputs):
+        """`_subset`'s networks folded for `_evaluate` (cached): the input normalisation into
+        the first layer, the output scaling and the placement in the six columns into the
+        last.  Same networks to round-off (~1e-16), with 5 ops a pass instead of ~20."""
+        key = (group, outputs)
+        if key not in self._fused_cache:
+            live, (ws, bs, lo, hi, mean, std) = self._subset(group, outputs)
+            if len(ws) != 3:  # written for two hidden layers; others take the plain path
+                self._fused_cache[key] = None
+                return None
+            L, H = len(live), ws[1].shape[-1]
+            s = 2.0 / (hi - lo)  # (L, 1, 2): x_n = s x - (s lo + 1)
+            w0 = ws[0] * s.transpose(1, 2)  # (L, 2, H)
+            b0 = bs[0] - (s * lo + 1.0) @ ws[0]  # (L, 1, H)
+            # Layer 1 of all L networks as one (2, L H) product, networks side by side.
+            w0 = w0.permute(1, 0, 2).reshape(2, L * H).contiguous()
+            b0 = b0.permute(1, 0, 2).reshape(L * H).contiguous()
+            # Output layer: (L H, 6), network j's weights times its out_std in its column;
+            # a zero-by-symmetry column has no weights and no bias, so it is exactly 0.
+            w2 = torch.zeros(L * H, 6, dtype=torch.float64)
+            c = torch.zeros(6, dtype=torch.float64)
+            for j, i in enumerate(live):
+                w2[j * H : (j + 1) * H, i] = std[j, 0] * ws[2][j, :, 0]
+                c[i] = mean[j, 0] + std[j, 0] * bs[2][j, 0, 0]
+            self._fused_cache[key] = (L, H, w0, b0, ws[1].contiguous(), bs[1].contiguous(), w2, c)
+        return self._fused_cache[key]
+
     def _evaluate(self, group, a, b, outputs=None):
+        a = torch.as_tensor(a, dtype=torch.float64)
+        b = torch.as_tensor(b, dtype=torch.float64)
+        if a.shape != b.shape:
+            a, b = torch.broadcast_tensors(a, b)
+        fused = self._fused(group, outputs)
+        if fused is None:
+            return self._evaluate_reference(group, a, b, outputs)
+        shape = a.shape
+        L, H, w0, b0, w1, b1, w2, c = fused
+        x = torch.stack((a.reshape(-1), b.reshape(-1)), -1)  # (M, 2)
+        M = x.shape[0]
+        h = torch.tanh(torch.addmm(b0, x, w0)).view(M, L, H).transpose(0, 1)  # (L, M, H)
+        h = torch.tanh(torch.baddbmm(b1, h, w1))
+        return torch.addmm(c, h.transpose(0, 1).reshape(M, L * H), w2).reshape(*shape, 6)
+
+    def _evaluate_reference(self, group, a, b, outputs=None):
+        """The unfolded evaluation through `stacked_forward` (the trained module's path),
+        kept to test `_evaluate` against."""
         a = torch.as_tensor(a, dtype=torch.float64)
         b = torch.as_tensor(b, dtype=torch.float64)
         a, b = torch.broadcast_tensors(a, b)

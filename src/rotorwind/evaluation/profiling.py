@@ -1,0 +1,110 @@
+"""Where the time of each `make bench` figure goes (issue 14): a cProfile of each figure.
+
+    python -m rotorwind.evaluation.profiling [OUT.json] [batch_flights]
+
+Runs the bench config's case-3 flight, then the VT, EKF, ekf_accel, smoother and the batched
+VT under cProfile, one figure at a time, and reports per figure the hot functions' share of
+the figure's profiled time (own time, "tottime", and with callees, "cumtime") and their
+microseconds per call.  Shares and per-call ratios, not seconds: the profiler's own overhead
+and a loaded machine inflate the absolute times.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import json
+import os
+import pstats
+import sys
+import time
+
+FIGURES = ("simulation", "vt", "ekf", "ekf_accel", "smoother", "vt_batch")
+
+
+def _rows(stats: pstats.Stats, total: float, top: int) -> list[dict]:
+    """The `top` functions by own time: share of the figure [%] and us per call."""
+    out = []
+    for (file, line, fn), (cc, nc, tt, ct, _) in stats.stats.items():
+        out.append(
+            {
+                "function": f"{os.path.basename(file)}:{line}({fn})",
+                "calls": nc,
+                "tottime_pct": 100 * tt / total,
+                "cumtime_pct": 100 * ct / total,
+                "us_per_call": 1e6 * tt / max(nc, 1),
+                "cum_us_per_call": 1e6 * ct / max(cc, 1),
+            }
+        )
+    return sorted(out, key=lambda r: -r["tottime_pct"])[:top]
+
+
+def profile_call(fn, top: int = 15) -> dict:
+    """cProfile one call of fn(): wall time under the profiler and the hot functions."""
+    prof = cProfile.Profile()
+    start = time.perf_counter()
+    prof.runcall(fn)
+    wall = time.perf_counter() - start
+    stats = pstats.Stats(prof)
+    return {"profiled_wall_s": wall, "hot": _rows(stats, stats.total_tt, top)}
+
+
+def profile_figures(cfg, batch_flights: int = 100, top: int = 15) -> dict:
+    """Profile of every bench figure on the bench config's flight (case 3)."""
+    import torch
+
+    from ..config import to_plain
+    from ..estimation.factory import build_estimator, coefficient_set, estimate
+    from ..flight.run import Setup, fly
+    from ..flight.sensors import SensorNoise
+    from ..vehicle.params import VehicleParams
+    from .bench import noisy_copies
+
+    cfg = to_plain(cfg)
+    torch.set_num_threads(int(cfg.get("threads", 1)))
+    setup = Setup.from_config(cfg)
+    params = VehicleParams.from_config(cfg["vehicle"])
+    sensors = SensorNoise.from_config(cfg["sensors"])
+    coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
+    log = fly(setup, progress=False).log
+    out = {"simulation": profile_call(lambda: fly(setup, progress=False), top)}
+    for name in ("vt", "ekf", "ekf_accel", "smoother"):
+        est = build_estimator(cfg[name], params, sensors, coefs)
+        estimate(est, log)  # warm-up: schedule tables, caches
+        out[name] = profile_call(lambda est=est: estimate(est, log), top)
+    vt = build_estimator(cfg["vt"], params, sensors, coefs)
+    logs = noisy_copies(log, sensors, batch_flights)
+    out["vt_batch"] = profile_call(lambda: estimate(vt, logs), top)
+    out["vt_batch"]["flights"] = batch_flights
+    out["flight_samples"] = log.n
+    return out
+
+
+def bench_config(overrides=()):
+    """The composed bench config with the accelerometer-aided estimators added."""
+    from hydra import compose, initialize_config_dir
+
+    from ..paths import CONF_DIR
+
+    extra = ["+estimator@ekf_accel=ekf_accel", "+estimator@smoother=smoother", *overrides]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        return compose("bench", overrides=extra)
+
+
+def main(argv) -> None:
+    path = argv[1] if len(argv) > 1 else "profile.json"
+    flights = int(argv[2]) if len(argv) > 2 else 100
+    out = profile_figures(bench_config(), flights)
+    with open(path, "w") as fh:
+        json.dump(out, fh, indent=1)
+    for name in FIGURES:
+        print(f"== {name}: {out[name]['profiled_wall_s']:.2f} s under cProfile")
+        for r in out[name]["hot"][:10]:
+            print(
+                f"  {r['tottime_pct']:5.1f} % own {r['cumtime_pct']:5.1f} % cum "
+                f"{r['us_per_call']:9.2f} us/call x{r['calls']:>8} {r['function']}"
+            )
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    main(sys.argv)
