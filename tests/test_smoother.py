@@ -146,10 +146,11 @@ def test_end_to_end_short_flight(name, gust_log, setup, tmp_path):
     err = est.wind - gust_log.wind_true
     keep = gust_log.t >= 1.0
     rmse = np.sqrt((err[keep] ** 2).mean(0))
-    bound = 0.06 if name == "smoother" else 0.1
-    assert np.all(rmse < bound), rmse  # measured smoother [0.0? ] ekf_accel [0.0? ]
+    bound = 0.05 if name == "smoother" else 0.1
+    assert np.all(rmse < bound), rmse  # measured smoother max 0.020, ekf_accel max 0.043
     peak = est.wind[:, 2].min()
-    assert peak == pytest.approx(-1.0, abs=0.12)  # the gust's peak, measured
+    # The gust's peak: measured -0.976 (smoother) and -1.108 (ekf_accel, causal: overshoots).
+    assert peak == pytest.approx(-1.0, abs=0.08 if name == "smoother" else 0.2)
     std = est.extra["wind_std"]
     assert std.shape == (len(est.t), 3) and np.all(std > 0)
     assert est.diagnostics["wind_model"] in MODELS
