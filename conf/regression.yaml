@@ -1,4 +1,4 @@
-# python scripts/evaluate.py duration_s=20 hydra.run.dir=runs/regression
+# python scripts/evaluate.py duration_s=20 'estimators=[vt,ekf]' hydra.run.dir=runs/regression
 # python scripts/regression_values.py results=runs/regression/results.json
 # -> tests/data/five_cases.json, which tests/test_regression_cases.py replays (same overrides)
 results: ???              # results.json of a scripts/evaluate.py run (its .hydra/overrides.yaml is replayed by the test)
