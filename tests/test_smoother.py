@@ -157,3 +157,29 @@ def test_end_to_end_short_flight(name, gust_log, setup, tmp_path):
     path = est.save(tmp_path / "estimate.npz")
     back = WindEstimate.load(path)
     np.testing.assert_array_equal(back.extra["wind_std"], std)
+
+
+def test_dropout_in_a_flight_log(gust_log, setup):
+    """1 s without any measurement: the smoother bridges it; the std of w_g (whose wind model
+    the likelihood gave a large process noise on this log) peaks inside the gap and falls back
+    once the measurements return (u_g, v_g: steady winds, tiny process noise, barely grow)."""
+    import copy
+
+    params, sensors, coefs = setup
+    log = copy.deepcopy(gust_log)
+    gap = (log.t >= 5.0) & (log.t < 6.0)
+    log.accel[gap] = np.nan
+    log.state[gap] = np.nan
+    cfg = conf_yaml("estimator/smoother.yaml")
+    cfg["accel_sigma_mps2"] = sensors.accel_sigma
+    (est,) = estimate(build_estimator(cfg, params, sensors, coefs), log)
+    assert not est.covered[gap].any() and np.isfinite(est.wind).all()
+    std = est.extra["wind_std"]
+    inside = std[gap, 2].max()
+    before = std[(log.t >= 4.5) & (log.t < 5.0), 2].mean()
+    after = std[(log.t >= 6.0) & (log.t < 6.5), 2].mean()
+    assert inside > 2 * before and inside > 2 * after  # measured 0.105 against ~0.025
+    k = int(np.argmax(std[gap, 2]))
+    assert 0.3 < k / gap.sum() < 0.7  # mid-gap
+    err = np.abs(est.wind - log.wind_true)[gap]
+    assert np.all(err.max(0) < 3 * inside + 0.02)  # the gap's error within its error bars
