@@ -14,6 +14,10 @@ near_op:                  # region reported separately (the estimators fly here)
   alpha_halfwidth_deg: 15.0   # deg, around the reference alpha; assumed
   k: [1.2, 1.8]               # -; assumed
   gamma_halfwidth: 0.05       # -, around the reference gamma; assumed
+schedule:                 # the operating-point schedule (conf/schedule/level.yaml) against direct trims between its nodes
+  speeds_mps: [1.25, 8.75, 18.75, 26.25, 33.75, 43.75]  # m/s, midpoints of the 2.5 m/s node spacing; assumed
+  climbs_mps: [-3.0, -1.0, 0.0, 2.0, 4.5]                # m/s, between the tabulated climbs (clipped to those of each speed); assumed
+  target_pct: 0.5         # %, max |scheduled - direct| / max |value over the table| per quantity; assumed (measured worst 0.23 %, Delta at 1.25 m/s)
 
 hydra:
   run:

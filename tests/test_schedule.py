@@ -79,14 +79,12 @@ def test_scheduled_quantities_match_a_direct_trim_off_the_nodes(
     tols = (("controls", 2e-3), ("rate", 2e-5), ("control", 3e-4), ("delta", 2e-4))
     if speed > 5:
         tols = (("controls", 3e-4), ("rate", 3e-6), ("control", 3e-5), ("delta", 3e-5))
-    ref = {
-        "controls": direct.controls,
-        "rate": direct.rate,
-        "control": direct.control,
-        "delta": delta_of(direct, shipped, spec.delta_against),
-    }
+    ref = {"controls": direct.controls, "delta": delta_of(direct, shipped, spec.delta_against)}
+    if climb == 0.0:  # the derivatives are the level trim's (what the loads use)
+        ref.update(rate=direct.rate, control=direct.control)
     for name, tol in tols:
-        np.testing.assert_allclose(got[name], ref[name], rtol=0, atol=tol, err_msg=name)
+        if name in ref:
+            np.testing.assert_allclose(got[name], ref[name], rtol=0, atol=tol, err_msg=name)
 
 
 def test_schedule_at_30_mps_is_the_networks_stored_constants(shipped, schedule):
@@ -120,7 +118,7 @@ def test_loads_at_constant_30_mps_terms_equal_the_constant_derivative_formula(
     the schedule): to_body(NN - cyc) + D_rate w/Omega + D_ctrl (u - u_ref) + cyc."""
     i = int(np.flatnonzero(schedule.table.speeds == 30.0)[0])
     loads = NetworkLoads(
-        params, shipped, schedule=OperatingSchedule(_constant_table(schedule.table, i))
+        params, shipped, schedule=OperatingSchedule(_constant_table(schedule.table, i, np.zeros(6)))
     )
     g = torch.Generator().manual_seed(0)
     n = 64
@@ -272,13 +270,33 @@ def _trim_residual(params, coefs, schedule, speed, climb):
 @pytest.mark.parametrize(("speed", "climb"), [(18.0, 3.0), (38.0, -3.0), (11.0, 2.0)])
 def test_climb_trim_reproduced_and_the_level_only_schedule_is_not(params, speed, climb):
     """Analytic coefficient set: at a climb trim between the nodes the scheduled model gives the
-    analytic specific force (measured <= 2e-6 m/s^2); the airspeed-only schedule
-    (climb_points: 1) misses it by 0.01-0.05 m/s^2 (measured at 20 and 40 m/s, 3 m/s climb:
-    0.013, 0.053 on a_z), a 0.03-0.14 m/s wind bias."""
+    analytic specific force (measured <= 3e-5 m/s^2, the interpolation between climbs); the airspeed-only schedule
+    (climb_points: 1) misses it by 0.005-0.05 m/s^2 (measured on a_z: 0.0047 at 11 m/s, 2 m/s
+    climb; 0.013 and 0.053 at 20 and 40 m/s, 3 m/s climb), a 0.03-0.14 m/s wind bias."""
     an = AnalyticCoefficientSet(params)
     full = operating_schedule(params, an)
     level = operating_schedule(params, an, dataclasses.replace(default_spec(), climb_points=1))
     r_full = _trim_residual(params, an, full, speed, climb)
     r_level = _trim_residual(params, an, level, speed, climb)
-    assert np.abs(r_full).max() < 2e-5, r_full
-    assert np.abs(r_level).max() > 5e-3, r_level
+    assert np.abs(r_full).max() < 1e-4, r_full
+    assert np.abs(r_level).max() > 2e-3, r_level
+
+
+def test_verify_checks_the_schedule_against_direct_trims(params, shipped):
+    from rotorwind.surrogate.verify import schedule_errors
+
+    cfg = {"speeds_mps": [8.75, 33.75], "climbs_mps": [-1.0, 0.0, 2.0], "target_pct": 0.5}
+    rows = schedule_errors(params, shipped, cfg)
+    assert [r["name"] for r in rows] == [
+        "schedule.controls",
+        "schedule.delta",
+        "schedule.rate",
+        "schedule.control",
+    ]
+    # measured at these points: <= 0.02 % of each quantity's max
+    assert all(r["passed"] and r["max_err_pct"] < 0.1 for r in rows), rows
+    strict = schedule_errors(params, shipped, {**cfg, "target_pct": 1e-9})
+    assert not any(r["passed"] for r in strict)
+    with pytest.raises(ConfigError) as exc:
+        schedule_errors(params, shipped, {**cfg, "speeds_mps": []})
+    assert exc.value.key == "schedule.speeds_mps"

@@ -32,6 +32,7 @@ from .data import (
 )
 
 MIN_SAMPLES = 100_000
+SCHEDULED = ("controls", "delta", "rate", "control")  # the operating-point schedule's quantities
 
 
 def coefficient_errors(names, y_nn, y, target_pct, zero_tol, near=None):
@@ -115,6 +116,53 @@ def near_op_mask(group, x, op, near: NearOp):
     return m & ((b - op.gamma).abs() <= near.gamma_halfwidth)
 
 
+def schedule_errors(P, cs, cfg: Mapping, prefix: str = "schedule.") -> list:
+    """The operating-point schedule (`surrogate.schedule`) against direct trims between its
+    nodes: controls and Delta at (V, climb), the rate and control derivatives at the level
+    trim (what the loads use).  Criterion per quantity: max |scheduled - direct| < target % of
+    the quantity's max |value| over the table."""
+    from .schedule import default_spec, delta_of, operating_schedule, trim_point
+
+    speeds = C.get(cfg, "speeds_mps", prefix)
+    climbs = C.get(cfg, "climbs_mps", prefix)
+    for key, v in (("speeds_mps", speeds), ("climbs_mps", climbs)):
+        if not isinstance(v, list | tuple) or not v:
+            raise ConfigError(f"{prefix}{key}", f"expected a non-empty list, got {v!r}")
+        for i, x in enumerate(v):
+            C.check_number(f"{prefix}{key}[{i}]", x, lo=0.0 if key == "speeds_mps" else None)
+    target = C.number(cfg, "target_pct", prefix, lo=0.0, strict_lo=True)
+    spec = default_spec()
+    sched = operating_schedule(P, cs, spec)
+    u_net = cs.controls_ref.tolist()
+    err = dict.fromkeys(SCHEDULED, 0.0)
+    for v in speeds:
+        top = float(max(abs(c) for c in spec.climbs(v)))
+        for c in sorted({max(-top, min(top, float(c))) for c in climbs}):
+            pt = trim_point(P, v, c, spec.altitude, u_net, spec.derivative_step)
+            got = sched.values(v, pt.alpha)
+            ref = {"controls": pt.controls, "delta": delta_of(pt, cs, spec.delta_against)}
+            if c == 0.0:
+                ref.update(rate=pt.rate, control=pt.control)
+            for k, r in ref.items():
+                err[k] = max(err[k], float(abs(got[k] - r).max()))
+    t = sched.table
+    rows = []
+    for k in SCHEDULED:
+        val = float(abs(getattr(t, k)).max())
+        pct = 100.0 * err[k] / val
+        rows.append(
+            {
+                "name": f"schedule.{k}",
+                "max_abs_err": err[k],
+                "max_abs_value": val,
+                "max_err_pct": pct,
+                "zero_by_symmetry": False,
+                "passed": bool(pct < target),
+            }
+        )
+    return rows
+
+
 def ref_step(cs) -> float:
     return float(cs.manifest["groups"]["rotor"].get("derivative_step", 1e-5))
 
@@ -123,7 +171,8 @@ def verify(cfg, run_dir=None) -> dict:
     """Compare every network with the analytic model; write verify.json into run_dir.
 
     cfg keys: vehicle, checkpoints (folder or null: the shipped ones), n_samples (>= 100,000),
-    grid_points, seed, target_pct, near_op.  Returns the report (also in verify.json); its
+    grid_points, seed, target_pct, near_op, schedule (the operating-point schedule's check:
+    speeds_mps, climbs_mps, target_pct).  Returns the report (also in verify.json); its
     "passed" is False if any network misses the target.
     """
     from .export import load_coefficient_set
@@ -169,6 +218,7 @@ def verify(cfg, run_dir=None) -> dict:
         ),
     }
     der_ok = all(v <= 1e-9 for v in der_err.values())
+    sched_rows = schedule_errors(P, cs, C.get(cfg, "schedule"))
     report = {
         "checkpoints": str(cs.path.parent),
         "vehicle_digest": cs.vehicle_digest,
@@ -187,7 +237,8 @@ def verify(cfg, run_dir=None) -> dict:
         "coefficients": rows,
         "derivative_max_abs_diff": der_err,
         "derivatives_ok": der_ok,
-        "passed": all(r["passed"] for r in rows) and der_ok,
+        "schedule": sched_rows,
+        "passed": all(r["passed"] for r in rows + sched_rows) and der_ok,
     }
     if run_dir is not None:
         out = Path(run_dir) / "verify.json"
