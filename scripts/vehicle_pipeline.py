@@ -2,7 +2,7 @@
 
 python scripts/vehicle_pipeline.py                              # conf/vehicle/small_fan.yaml
 python scripts/vehicle_pipeline.py vehicle=myfan speed_mps=22 'hydra.searchpath=[file://DIR]'
-python scripts/vehicle_pipeline.py 'train_overrides=["+width_budget=reduced"]' target_pct=2
+python scripts/vehicle_pipeline.py 'train_overrides=["+width_budget=reduced"]' target_pct=3
 python scripts/vehicle_pipeline.py case=case1 case.duration_s=20 'estimators=[vt]'
 Writes out_dir/ (default runs/vehicle_pipeline/<vehicle>): checkpoints/, train/, verify/,
 flight/, estimate_<name>/ and pipeline.json; never the shipped checkpoints/.
