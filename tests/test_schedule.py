@@ -270,9 +270,10 @@ def _trim_residual(params, coefs, schedule, speed, climb):
 @pytest.mark.parametrize(("speed", "climb"), [(18.0, 3.0), (38.0, -3.0), (11.0, 2.0)])
 def test_climb_trim_reproduced_and_the_level_only_schedule_is_not(params, speed, climb):
     """Analytic coefficient set: at a climb trim between the nodes the scheduled model gives the
-    analytic specific force (measured <= 3e-5 m/s^2, the interpolation between climbs); the airspeed-only schedule
-    (climb_points: 1) misses it by 0.005-0.05 m/s^2 (measured on a_z: 0.0047 at 11 m/s, 2 m/s
-    climb; 0.013 and 0.053 at 20 and 40 m/s, 3 m/s climb), a 0.03-0.14 m/s wind bias."""
+    analytic specific force (measured <= 3e-5 m/s^2, the interpolation between climbs); the
+    airspeed-only schedule (climb_points: 1) misses it by 0.005-0.05 m/s^2 (measured on a_z:
+    0.0047 at 11 m/s, 2 m/s climb; 0.013 and 0.053 at 20 and 40 m/s, 3 m/s climb), a
+    0.03-0.14 m/s wind bias."""
     an = AnalyticCoefficientSet(params)
     full = operating_schedule(params, an)
     level = operating_schedule(params, an, dataclasses.replace(default_spec(), climb_points=1))
