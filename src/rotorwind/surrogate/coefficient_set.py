@@ -3,6 +3,13 @@
 Two implementations: `NetworkCoefficientSet` (the trained networks, what the estimators use by
 default, in `surrogate.export`) and `AnalyticCoefficientSet` (the analytic models behind the same
 interface: an ablation that isolates the estimators from surrogate error).
+
+The reference point (the 30 m/s level trim) only fixes the controls the rotor coefficients are
+taken at (`controls_ref`, what the networks were trained at) and the constant derivatives the
+paper's construction stored with them.  The estimators' model does not use those constants: it
+schedules the controls, derivatives and a trim correction on each sample's airspeed and angle
+of attack (`surrogate.schedule`, built from this set by `estimation.nn_model.NetworkLoads`), the
+same schedule for both implementations.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ class CoefficientSet(Protocol):
 
     vehicle_digest: str
     controls_ref: torch.Tensor  # (4,) rad: the rotor networks' reference controls
+    # at the reference point (the paper's constants; the estimators schedule their own):
     rotor_rate_derivatives: torch.Tensor  # (6, 3) per (p, q, r) / Omega
     rotor_control_derivatives: torch.Tensor  # (6, 4) per rad of (dA, dB, dC, dP)
     shroud_rate_derivatives: torch.Tensor  # (6, 3) per (p, q, r) D / (2 V_f)
@@ -57,7 +65,8 @@ class OperatingPoint:
 
 
 def reference_point(P: VehicleParams, speed: float = 30.0, altitude: float = 100.0):
-    """The 30 m/s level trim of the analytic model: the paper's flight condition."""
+    """The 30 m/s level trim of the analytic model: the paper's flight condition, where the rotor
+    networks' reference controls are taken (the schedule's 30 m/s level node is this trim)."""
     tr = trim_level(VehicleModel(P, AnalyticLoads(P)), speed, altitude)
     return OperatingPoint(
         speed, altitude, float(tr.aux["alpha"]), float(tr.aux["gamma"]), tr.controls
