@@ -183,3 +183,22 @@ def test_dropout_in_a_flight_log(gust_log, setup):
     assert 0.3 < k / gap.sum() < 0.7  # mid-gap
     err = np.abs(est.wind - log.wind_true)[gap]
     assert np.all(err.max(0) < 3 * inside + 0.02)  # the gap's error within its error bars
+
+
+def test_ekf_accel_with_fixed_constants_is_causal(gust_log, setup):
+    """tune: false: the estimate up to t depends on the measurements up to t only, every
+    linearisation pass included (altering the log after 5 s leaves it unchanged before)."""
+    import copy
+
+    params, sensors, coefs = setup
+    cfg = conf_yaml("estimator/ekf_accel.yaml")
+    cfg.update(accel_sigma_mps2=sensors.accel_sigma, tune=False, wind_model="random_walk")
+    est = build_estimator(cfg, params, sensors, coefs)
+    (a,) = estimate(est, gust_log)
+    log = copy.deepcopy(gust_log)
+    later = log.t > 5.0
+    log.accel[later] += 0.3
+    (b,) = estimate(est, log)
+    before = ~later
+    np.testing.assert_allclose(b.wind[before], a.wind[before], rtol=0, atol=1e-12)
+    assert np.abs(b.wind[later] - a.wind[later]).max() > 0.1  # and it does see the change
