@@ -145,6 +145,7 @@ def test_small_fan_pipeline_end_to_end(tmp_path):
     r = run_script(
         "estimate",
         "vehicle=shrouded_fan",
+        "estimator=vt",
         f"log={out / 'flight' / 'flight.npz'}",
         f"checkpoints={out / 'checkpoints'}",
         "score_from_s=2",
