@@ -7,6 +7,8 @@ defaults:
   - case: case3           # a 50 s flight logged at 100 Hz
   - estimator@vt: vt
   - estimator@ekf: ekf
+  - estimator@ekf_accel: ekf_accel
+  - estimator@smoother: smoother
   - paper: numbers       # timing.ekf_over_vt: the paper's EKF/VT ratio, recorded beside ours
   - _self_
 
@@ -16,6 +18,18 @@ checkpoints: null
 coefficients: networks
 threads: 1                # torch threads (1 is fastest for these tiny ops; see README)
 verbose: false
+# Issue 14's goals, recorded beside the figures in bench.json (source: issue 14, set for the
+# 2-core machine on case 3, 50 s at 100 Hz).  Seconds, or flight-steps per second; the ratios
+# are dimensionless (smoother <= 2x the EKF's time, ekf_accel <= 1x, EKF >= 3x the VT's).
+goals:
+  sim_s: 1.0
+  vt_s: 0.25
+  ekf_s: 1.0
+  ekf_over_vt_min: 3.0
+  smoother_over_ekf_max: 2.0
+  ekf_accel_over_ekf_max: 1.0
+  vt_batch_flight_steps_per_s: 250000
+  sim_batch_flight_steps_per_s: 100000
 
 hydra:
   run:

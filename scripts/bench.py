@@ -18,10 +18,11 @@ def main(cfg):
     r = bench(cfg, output_dir())
     lo, hi = r["paper_ekf_over_vt"]
     print(
-        f"simulation {r['sim_s']:.3f} s | VT {r['vt_s']:.3f} s | EKF {r['ekf_s']:.3f} s | "
-        f"EKF/VT {r['ekf_over_vt']:.1f} (paper {lo:g}-{hi:g}) | "
+        f"simulation {r['sim_s']:.3f} s | VT {r['vt_s']:.3f} s (numpy floor "
+        f"{r['vt_floor_s']:.3f} s) | EKF {r['ekf_s']:.3f} s | ekf_accel {r['ekf_accel_s']:.3f} s | "
+        f"smoother {r['smoother_s']:.3f} s | EKF/VT {r['ekf_over_vt']:.1f} (paper {lo:g}-{hi:g}) | "
         f"batched VT {r['vt_batch_flight_steps_per_s']:.0f} flight-steps/s "
-        f"({r['vt_batch_flights']} flights)"
+        f"({r['vt_batch_flights']} flights) | batched simulation: none yet"
     )
 
 

@@ -29,3 +29,45 @@ def test_bench_config_has_what_bench_reads():
         ):
             keys.add(node.args[0].value)
     assert keys and keys <= set(cfg), sorted(keys - set(cfg))
+
+
+def test_bench_goals_are_the_issues():
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        cfg = compose("bench")
+    assert {"vt", "ekf", "ekf_accel", "smoother"} <= set(cfg)
+    g = cfg.goals  # issue 14's table
+    assert (g.sim_s, g.vt_s, g.ekf_s, g.ekf_over_vt_min) == (1.0, 0.25, 1.0, 3.0)
+    assert (g.vt_batch_flight_steps_per_s, g.sim_batch_flight_steps_per_s) == (250000, 100000)
+
+
+def test_floor_networks_equal_the_torch_networks():
+    """The VT floor's numpy forward and VJP are the coefficient set's networks (same weights,
+    same equations) to round-off: measured max difference 4e-16."""
+    import numpy as np
+    import torch
+
+    from rotorwind.estimation.nn_model import FORCE_OUTPUTS
+    from rotorwind.evaluation.vt_floor import forward_vjp, numpy_networks
+    from rotorwind.surrogate.export import load_coefficient_set
+
+    coefs = load_coefficient_set()
+    rng = np.random.default_rng(0)
+    for group in ("rotor", "shroud"):
+        net = numpy_networks(coefs, group)
+        for _ in range(5):
+            x = rng.uniform([-0.5, 0.0], [0.5, 0.3])
+            v = rng.standard_normal(6)
+            y, gx = forward_vjp(net, x, v)
+            xt = torch.tensor(x, requires_grad=True)
+            yt = coefs._evaluate_reference(group, xt[0], xt[1], FORCE_OUTPUTS)
+            (gt,) = torch.autograd.grad(yt, xt, torch.tensor(v))
+            assert np.abs(y - yt.detach().numpy()).max() <= 1e-12
+            assert np.abs(gx - gt.numpy()).max() <= 1e-12
+
+
+def test_machine_record():
+    from rotorwind.evaluation.bench import machine
+
+    m = machine()
+    assert m["cpu_count"] >= 1 and m["torch_threads"] >= 1
+    assert {"processor", "cpu_model", "torch"} <= set(m)

@@ -1,9 +1,11 @@
-"""`scripts/bench.py`: medians of the simulation, VT, EKF and batched-VT wall times."""
+"""`scripts/bench.py`: medians of the simulation, VT, EKF, ekf_accel, smoother and batched-VT
+wall times, the VT's numpy floor (`vt_floor`) and the goals of issue 14, in bench.json."""
 
 from __future__ import annotations
 
 import dataclasses
 import os
+import platform
 import statistics
 import time
 from pathlib import Path
@@ -14,11 +16,12 @@ from tqdm.auto import tqdm
 
 from ..atomic import write_json
 from ..config import to_plain
-from ..estimation.factory import build_estimator, coefficient_set, estimate
+from ..estimation.factory import batch_for, build_estimator, coefficient_set, estimate
 from ..flight.log import FlightLog
 from ..flight.run import Setup, fly, versions
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
+from .vt_floor import vt_floor_seconds
 
 
 def _median_time(fn, repeats: int, bar) -> float:
@@ -41,9 +44,56 @@ def noisy_copies(log: FlightLog, sensors: SensorNoise, n: int, seed: int = 1) ->
     return out
 
 
+def cpu_model() -> str | None:
+    """The CPU's model name from /proc/cpuinfo (Linux), else None."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return None
+
+
+def machine() -> dict:
+    """What the figures were measured on."""
+    return {
+        "processor": platform.processor() or None,
+        "cpu_model": cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None,
+        **versions(),
+    }
+
+
+def vt_floor(vt, log, repeats: int, bar) -> float:
+    """Median wall time [s] of the VT's numpy floor on one flight (`vt_floor`)."""
+    b = batch_for(vt, log)
+    rho, beta = vt.cfg.recursion(b.dt)
+    coefs = vt.model.loads.coefs
+    args = (coefs, vt.model, b.state[0], b.controls[0], b.meas[0], b.dt, vt.cfg.a_max, rho, beta)
+    return statistics.median(_timed_floor(args, bar) for _ in range(repeats))
+
+
+def _timed_floor(args, bar) -> float:
+    t = vt_floor_seconds(*args)
+    bar.update(1)
+    return t
+
+
+def _estimator_times(est_cfgs: dict, params, sensors, coefs, log, repeats, bar) -> dict:
+    out = {}
+    for name, est_cfg in est_cfgs.items():
+        est = build_estimator(est_cfg, params, sensors, coefs)
+        out[f"{name}_s"] = _median_time(lambda est=est: estimate(est, log), repeats, bar)
+    return out
+
+
 def bench(cfg, out_dir: Path) -> dict:
-    """Median wall times [s] of the simulation, VT and EKF on one flight, the batched VT's
-    flight-steps per second, and the EKF/VT ratio beside the paper's; writes bench.json."""
+    """Median wall times [s] of the simulation and every estimator on one flight, the batched
+    VT's flight-steps per second, the VT's numpy floor, the ratios the goals are set on, the
+    machine; writes bench.json."""
     cfg = to_plain(cfg)
     torch.set_num_threads(int(cfg.get("threads", 1)))
     repeats = int(cfg.get("repeats", 3))
@@ -51,15 +101,21 @@ def bench(cfg, out_dir: Path) -> dict:
     params = VehicleParams.from_config(cfg["vehicle"])
     sensors = SensorNoise.from_config(cfg["sensors"])
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
-    vt = build_estimator(cfg["vt"], params, sensors, coefs)
-    ekf = build_estimator(cfg["ekf"], params, sensors, coefs)
+    est_cfgs = {
+        "vt": cfg["vt"],
+        "ekf": cfg["ekf"],
+        "ekf_accel": cfg["ekf_accel"],
+        "smoother": cfg["smoother"],
+    }
     out = {"case": setup.case.name}
-    with tqdm(total=4 * repeats + 1, desc="bench", unit="run") as bar:
+    with tqdm(total=7 * repeats + 1, desc="bench", unit="run") as bar:
         flight = fly(setup, progress=False)
         log = flight.log
+        bar.update(1)
         out["sim_s"] = _median_time(lambda: fly(setup, progress=False), repeats, bar)
-        out["vt_s"] = _median_time(lambda: estimate(vt, log), repeats, bar)
-        out["ekf_s"] = _median_time(lambda: estimate(ekf, log), repeats, bar)
+        out.update(_estimator_times(est_cfgs, params, sensors, coefs, log, repeats, bar))
+        vt = build_estimator(cfg["vt"], params, sensors, coefs)
+        out["vt_floor_s"] = vt_floor(vt, log, repeats, bar)
         n = int(cfg.get("batch_flights", 1000))
         logs = noisy_copies(log, sensors, n)
         batch_s = _median_time(lambda: estimate(vt, logs), max(1, repeats // 3), bar)
@@ -67,14 +123,15 @@ def bench(cfg, out_dir: Path) -> dict:
         out["vt_batch_flights"] = n
         out["vt_batch_s"] = batch_s
         out["vt_batch_flight_steps_per_s"] = n * log.n / batch_s
-        bar.update(1)
+    # No batched simulator exists yet (issue 14): the key is there, null, until one does.
+    out["sim_batch_flight_steps_per_s"] = None
     out["ekf_over_vt"] = out["ekf_s"] / out["vt_s"]
+    out["smoother_over_ekf"] = out["smoother_s"] / out["ekf_s"]
+    out["ekf_accel_over_ekf"] = out["ekf_accel_s"] / out["ekf_s"]
+    out["vt_over_floor"] = out["vt_s"] / out["vt_floor_s"]
     out["paper_ekf_over_vt"] = list(cfg["paper"]["timing"]["ekf_over_vt"])  # the paper's 2-3x
+    out["goals"] = dict(cfg["goals"])
     out["flight_samples"] = log.n
-    out["machine"] = {
-        "cpu_count": os.cpu_count(),
-        "torch_threads": torch.get_num_threads(),
-        **versions(),
-    }
+    out["machine"] = machine()
     write_json(Path(out_dir) / "bench.json", out)
     return out

@@ -80,12 +80,12 @@ def profile_figures(cfg, batch_flights: int = 100, top: int = 15) -> dict:
 
 
 def bench_config(overrides=()):
-    """The composed bench config with the accelerometer-aided estimators added."""
+    """The composed bench config (vt, ekf, ekf_accel, smoother)."""
     from hydra import compose, initialize_config_dir
 
     from ..paths import CONF_DIR
 
-    extra = ["+estimator@ekf_accel=ekf_accel", "+estimator@smoother=smoother", *overrides]
+    extra = list(overrides)
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
         return compose("bench", overrides=extra)
 
