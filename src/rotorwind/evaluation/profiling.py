@@ -1,6 +1,6 @@
 """Where the time of each `make bench` figure goes (issue 14): a cProfile of each figure.
 
-    python -m rotorwind.evaluation.profiling [OUT.json] [batch_flights]
+    python -m rotorwind.evaluation.profiling [OUT.json] [batch_flights] [figure,figure,...]
 
 Runs the bench config's case-3 flight, then the VT, EKF, ekf_accel, smoother and the batched
 VT under cProfile, one figure at a time, and reports per figure the hot functions' share of
@@ -21,8 +21,17 @@ import time
 FIGURES = ("simulation", "vt", "ekf", "ekf_accel", "smoother", "vt_batch")
 
 
+# Always reported (whatever their rank): the network evaluation and the autograd engine.
+WATCH = ("export.py", "_evaluate"), ("nn_model.py", "__call__"), ("~", "run_backward")
+
+
+def _watched(file: str, fn: str) -> bool:
+    return any(file.endswith(f) and w in fn for f, w in WATCH)
+
+
 def _rows(stats: pstats.Stats, total: float, top: int) -> list[dict]:
-    """The `top` functions by own time: share of the figure [%] and us per call."""
+    """The `top` functions by own time and the WATCH ones: share of the figure [%], us per
+    call."""
     out = []
     for (file, line, fn), (cc, nc, tt, ct, _) in stats.stats.items():
         out.append(
@@ -35,7 +44,9 @@ def _rows(stats: pstats.Stats, total: float, top: int) -> list[dict]:
                 "cum_us_per_call": 1e6 * ct / max(cc, 1),
             }
         )
-    return sorted(out, key=lambda r: -r["tottime_pct"])[:top]
+    out = sorted(out, key=lambda r: -r["tottime_pct"])
+    watched = [r for r in out[top:] if _watched(r["function"].split(":")[0], r["function"])]
+    return out[:top] + watched
 
 
 def profile_call(fn, top: int = 15) -> dict:
@@ -48,8 +59,8 @@ def profile_call(fn, top: int = 15) -> dict:
     return {"profiled_wall_s": wall, "hot": _rows(stats, stats.total_tt, top)}
 
 
-def profile_figures(cfg, batch_flights: int = 100, top: int = 15) -> dict:
-    """Profile of every bench figure on the bench config's flight (case 3)."""
+def profile_figures(cfg, batch_flights: int = 100, top: int = 15, figures=FIGURES) -> dict:
+    """Profile of the bench figures (all by default) on the bench config's flight (case 3)."""
     import torch
 
     from ..config import to_plain
@@ -66,16 +77,18 @@ def profile_figures(cfg, batch_flights: int = 100, top: int = 15) -> dict:
     sensors = SensorNoise.from_config(cfg["sensors"])
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
     log = fly(setup, progress=False).log
-    out = {"simulation": profile_call(lambda: fly(setup, progress=False), top)}
-    for name in ("vt", "ekf", "ekf_accel", "smoother"):
+    out = {"flight_samples": log.n}
+    if "simulation" in figures:
+        out["simulation"] = profile_call(lambda: fly(setup, progress=False), top)
+    for name in [f for f in ("vt", "ekf", "ekf_accel", "smoother") if f in figures]:
         est = build_estimator(cfg[name], params, sensors, coefs)
         estimate(est, log)  # warm-up: schedule tables, caches
         out[name] = profile_call(lambda est=est: estimate(est, log), top)
-    vt = build_estimator(cfg["vt"], params, sensors, coefs)
-    logs = noisy_copies(log, sensors, batch_flights)
-    out["vt_batch"] = profile_call(lambda: estimate(vt, logs), top)
-    out["vt_batch"]["flights"] = batch_flights
-    out["flight_samples"] = log.n
+    if "vt_batch" in figures:
+        vt = build_estimator(cfg["vt"], params, sensors, coefs)
+        logs = noisy_copies(log, sensors, batch_flights)
+        out["vt_batch"] = profile_call(lambda: estimate(vt, logs), top)
+        out["vt_batch"]["flights"] = batch_flights
     return out
 
 
@@ -93,12 +106,13 @@ def bench_config(overrides=()):
 def main(argv) -> None:
     path = argv[1] if len(argv) > 1 else "profile.json"
     flights = int(argv[2]) if len(argv) > 2 else 100
-    out = profile_figures(bench_config(), flights)
+    figures = tuple(argv[3].split(",")) if len(argv) > 3 else FIGURES
+    out = profile_figures(bench_config(), flights, figures=figures)
     with open(path, "w") as fh:
         json.dump(out, fh, indent=1)
-    for name in FIGURES:
+    for name in figures:
         print(f"== {name}: {out[name]['profiled_wall_s']:.2f} s under cProfile")
-        for r in out[name]["hot"][:10]:
+        for r in out[name]["hot"]:
             print(
                 f"  {r['tottime_pct']:5.1f} % own {r['cumtime_pct']:5.1f} % cum "
                 f"{r['us_per_call']:9.2f} us/call x{r['calls']:>8} {r['function']}"
