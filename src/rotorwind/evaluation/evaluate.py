@@ -29,6 +29,7 @@ from ..paths import load_group_option
 from ..vehicle.params import VehicleParams
 from .bounds import mean_wind_bound
 from .checks import paper_checks
+from .consistency import consistency
 from .metrics import error_stats, final_window, series_stats, step_response, window_mask
 from .report import write_report
 
@@ -79,25 +80,23 @@ def score_case(case: dict, log, estimates: dict, final_s: float = 5.0) -> dict:
             "diagnostics": est.diagnostics,
             **final_window(t, w, truth, final_s),
         }
-        std = est.extra.get("wind_std")
-        if std is not None:
-            entry.update(consistency(w[mask], truth[mask], std[mask]))
+        if "wind_std" in est.extra:  # estimators with a posterior: its 2-sigma coverage, NEES
+            cov = est.extra.get("wind_cov")
+            entry.update(
+                consistency(
+                    t[mask],
+                    w[mask],
+                    truth[mask],
+                    est.extra["wind_std"][mask],
+                    None if cov is None else cov[mask],
+                )
+            )
         if case.get("step_time_s") is not None:
             final = float(truth[-1, 2])
             band = float(case.get("settle_band_mps", 0.05))
             entry.update(step_response(t, w[:, 2], case["step_time_s"], final, band))
         out[name] = entry
     return out
-
-
-def consistency(est, truth, std) -> dict:
-    """2-sigma coverage per component and mean NEES, for estimators that return a std."""
-    from .consistency import coverage_2sigma, mean_nees
-
-    return {
-        "coverage_2sigma": coverage_2sigma(est, truth, std),
-        "mean_nees": mean_nees(est, truth, std),
-    }
 
 
 def noise_free(sensors_cfg: dict) -> bool:
