@@ -28,8 +28,9 @@ def previous() -> dict:
     return to_plain(OmegaConf.load(CONF_DIR / "tuning_compare" / "previous.yaml"))
 
 
-def compare(estimators=("vt", "ekf")) -> list[dict]:
-    """J and the per-flight terms of the previous and the shipped constants [m/s]."""
+def compare(estimators=("vt", "ekf"), out: Path | None = None) -> list[dict]:
+    """J and the per-flight terms of the previous and the shipped constants [m/s]; the rows so
+    far are written to out after each trial (a long comparison leaves what it has)."""
     rows = []
     for est in estimators:
         for variant in VARIANTS:
@@ -40,6 +41,8 @@ def compare(estimators=("vt", "ekf")) -> list[dict]:
                 trial = run_trial({**cfg, "estimator": {**cfg["estimator"], **values}})
                 row = {"estimator": est, "variant": variant, "setting": setting, **trial}
                 rows.append(row)
+                if out is not None:
+                    write_json(out, rows)
                 print(
                     f"{est:4s} {variant:10s} {setting:8s} J = {trial['objective_mps']:.4f} m/s",
                     flush=True,
@@ -51,4 +54,4 @@ if __name__ == "__main__":
     setup_torch()
     args = sys.argv[1:]
     out = Path(args[0]) if args else Path("docs/tuning/compare.json")
-    write_json(out, compare(tuple(args[1:]) or ("vt", "ekf")))
+    compare(tuple(args[1:]) or ("vt", "ekf"), out)
