@@ -4,6 +4,7 @@
 # gust family. Both sensor variants of the evaluation, every estimator of the evaluation.
 defaults:
   - evaluate              # vehicle, controller, sim, sensors, estimators and their configs
+  - fit_check: default    # the bias alarm's thresholds (conf/fit_check/default.yaml)
   - _self_
 
 variants:                 # realistic (primary) and noise-free, as in conf/evaluate.yaml
@@ -53,6 +54,10 @@ bars:                     # the goals of issue 11 (the paper's case-3 bars), fix
   level_mean_err_noise_free_mps: 0.02
   level_mean_err_mps: {vt: 0.04, ekf: 0.06, ekf_accel: 0.06, smoother: 0.04}
   manoeuvre_rmse_ratio: 1.5
+  gust_estimators: [smoother, ekf_accel]  # issue 12: a 1-cosine gust over 30-120 m recovered within 10 % of its peak
+  gust_min_length_m: 30.0
+  gust_peak_tolerance: 0.1
+fit_check_estimators: [smoother]  # the bias alarm on the default estimator: every flight here has the right model, so it must stay silent (issue 11.6)
 n_jobs: 2                 # flights in parallel (joblib processes); 2 = this machine's cores
 verbose: false
 

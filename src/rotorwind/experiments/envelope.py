@@ -120,6 +120,7 @@ def gust_recovery(log, est_wind, case) -> dict:
 def run_flight(cfg: dict, name: str, kind: str, case: dict, out_dir: Path) -> dict:
     """One flight per variant, every estimator on it, scored (a joblib job)."""
     from ..estimation.factory import build_estimator, coefficient_set, estimate
+    from ..estimation.fit_check import model_fit
     from ..tasks.common import setup_torch
 
     setup_torch()
@@ -127,17 +128,19 @@ def run_flight(cfg: dict, name: str, kind: str, case: dict, out_dir: Path) -> di
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
     design = SensorNoise.from_config(cfg["sensors"])
     out = {"kind": kind, "description": case.get("description", ""), "variants": {}}
+    if kind == "gust":
+        out["length_m"] = float(case["wind"]["one_minus_cosine"]["length_m"])
     for variant in cfg["variants"]:
         sensors_cfg = {**cfg["sensors"], **(variant.get("sensors") or {})}
         start = time.perf_counter()
         log = fly(Setup.from_config({**cfg, "sensors": sensors_cfg, "case": case}), False).log
         sim_wall = time.perf_counter() - start
-        estimates = {}
+        estimates, est_objects = {}, {}
         for est in cfg["estimators"]:
-            estimator = build_estimator(
+            est_objects[est] = build_estimator(
                 estimator_config(cfg, est, case, variant), params, design, coefs
             )
-            (estimates[est],) = estimate(estimator, log)
+            (estimates[est],) = estimate(est_objects[est], log)
         res = score_case(case, log, estimates, float(cfg.get("final_window_s", 5.0)))
         mask = log.t >= res["window_s"][0] - 1e-9
         res["airspeed_mps"] = float(airspeed(log)[mask].mean())
@@ -147,6 +150,12 @@ def run_flight(cfg: dict, name: str, kind: str, case: dict, out_dir: Path) -> di
         if kind == "gust":
             for est, e in estimates.items():
                 res[est].update(gust_recovery(log, e.wind, case))
+        for est in cfg.get("fit_check_estimators") or []:  # every flight here is a correct model
+            fit = model_fit(est_objects[est], log, estimates[est], design, cfg.get("fit_check"))
+            if fit is not None:
+                res[est]["model_fit"] = {
+                    k: fit[k] for k in ("alarm", "max_abs_z", "z_threshold", "message")
+                }
         for est in estimates:  # the per-sample diagnostics are in the estimate files, not here
             res[est].pop("diagnostics", None)
         out["variants"][variant["name"]] = res
@@ -155,30 +164,41 @@ def run_flight(cfg: dict, name: str, kind: str, case: dict, out_dir: Path) -> di
     return out
 
 
-def checks(results: dict, cfg: dict, primary: str) -> list[dict]:
-    """The issue's goals on this run: level window-mean errors, manoeuvre rmse ratios."""
-    bars, out = cfg["bars"], []
+def checks(results: dict, cfg: dict) -> list[dict]:
+    """The goals on this run (conf/envelope.yaml `bars`): level window-mean errors, manoeuvre
+    rmse ratios, gust peaks, and no bias alarm on these correct-model flights."""
+    out = []
     for name, r in results.items():
-        for vname, v in r["variants"].items():
-            noise_free = is_noise_free(cfg, vname)
+        for vname in r["variants"]:
             for est in cfg["estimators"]:
-                e = v[est]
-                if r["kind"] == "level":
-                    bar = (
-                        bars["level_mean_err_noise_free_mps"]
-                        if noise_free
-                        else bars["level_mean_err_mps"].get(est)
-                    )
-                    if bar is None:
-                        continue
-                    value = float(np.abs(e["mean_err_mps"]).max())
-                    out.append(_check(name, vname, est, "max |mean err| [m/s]", value, bar))
-                elif r["kind"] == "manoeuvre":
-                    ref = results[r["reference"]]["variants"][vname][est]["rmse_mps"]
-                    ratio = float(max(a / b for a, b in zip(e["rmse_mps"], ref, strict=True)))
-                    bar = bars["manoeuvre_rmse_ratio"]
-                    label = f"rmse / {r['reference']} rmse (worst axis)"
-                    out.append(_check(name, vname, est, label, ratio, bar))
+                out += _flight_checks(name, r, vname, est, results, cfg)
+    return out
+
+
+def _flight_checks(name, r, vname, est, results, cfg) -> list[dict]:
+    bars, e, out = cfg["bars"], r["variants"][vname][est], []
+    if r["kind"] == "level":
+        bar = (
+            bars["level_mean_err_noise_free_mps"]
+            if is_noise_free(cfg, vname)
+            else bars["level_mean_err_mps"].get(est)
+        )
+        if bar is not None:
+            value = float(np.abs(e["mean_err_mps"]).max())
+            out.append(_check(name, vname, est, "max |mean err| [m/s]", value, bar))
+    elif r["kind"] == "manoeuvre":
+        ref = results[r["reference"]]["variants"][vname][est]["rmse_mps"]
+        ratio = float(max(a / b for a, b in zip(e["rmse_mps"], ref, strict=True)))
+        label = f"rmse / {r['reference']} rmse (worst axis)"
+        out.append(_check(name, vname, est, label, ratio, bars["manoeuvre_rmse_ratio"]))
+    elif r["kind"] == "gust" and est in bars["gust_estimators"]:
+        if r["length_m"] >= bars["gust_min_length_m"]:
+            value = abs(e["peak_ratio"] - 1.0)
+            label = "|peak ratio - 1|"
+            out.append(_check(name, vname, est, label, value, bars["gust_peak_tolerance"]))
+    if "model_fit" in e:  # a correct vehicle: an alarm is a false alarm
+        value = float(e["model_fit"]["alarm"])
+        out.append(_check(name, vname, est, "bias alarm fired", value, 0.0))
     return out
 
 
@@ -300,7 +320,7 @@ def run(cfg, out_dir: Path) -> dict:
             res["reference"] = plan[name][2]
             results[name] = res
             bar.update(1)
-    chk = checks(results, cfg, variants[0]["name"])
+    chk = checks(results, cfg)
     out = {
         "versions": versions(),
         "estimators": cfg["estimators"],
