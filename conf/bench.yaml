@@ -14,6 +14,8 @@ defaults:
 
 repeats: 3                # runs per figure; the median is reported
 batch_flights: 1000       # flights in the batched-VT figure (noise re-drawn per flight)
+sim_batch_flights: 1000   # flights in the batched-simulation figure (wind seed case.seed + i)
+sim_batch_duration_s: 5.0 # s per flight there: a rate (steps/s), so 5 s of the 50 s flight do
 checkpoints: null
 coefficients: networks
 threads: 1                # torch threads (1 is fastest for these tiny ops; see README)

@@ -76,3 +76,18 @@ def test_batch_equals_single_level_flights(monkeypatch):
 def test_shear_refused():
     with pytest.raises(ConfigError, match="shear"):
         batch_simulate(None, [], np.zeros((0, 3, 3)), np.zeros((0, 12)), 1, None, shear=abs)
+
+
+def test_level_ensemble_flight_zero_is_fly():
+    """The ensemble's inputs are fly()'s: its flight 0 is the single simulator's flight, and
+    flight 1 (another wind seed) differs from it."""
+    from rotorwind.flight.batch_simulate import level_ensemble
+
+    torch.set_default_dtype(torch.float64)
+    setup = _setup("case3", 1.0)
+    single = run.fly(setup, progress=False).result
+    *args, wind_left = level_ensemble(setup, 2)
+    res = batch_simulate(*args, wind_left=wind_left)
+    assert np.abs(res.state[0] - single.state).max() <= TOL  # measured 2e-17
+    assert np.abs(res.wind[0] - single.wind).max() == 0.0
+    assert np.abs(res.wind[1] - single.wind).max() > 0.01  # another turbulence draw

@@ -90,6 +90,25 @@ def _estimator_times(est_cfgs: dict, params, sensors, coefs, log, repeats, bar) 
     return out
 
 
+def sim_batch(setup, n: int, duration: float, bar) -> dict:
+    """Batched simulator (`flight.batch_simulate`) on n flights of the case, `duration` [s]
+    each: wall time and simulator steps (RK4 at sim.dt) per second over all flights."""
+    from ..flight.batch_simulate import batch_simulate, level_ensemble
+
+    *args, wind_left = level_ensemble(setup, n, duration)
+    start = time.perf_counter()
+    batch_simulate(*args, wind_left=wind_left)
+    wall = time.perf_counter() - start
+    bar.update(1)
+    n_steps = args[4]
+    return {
+        "sim_batch_flights": n,
+        "sim_batch_duration_s": duration,
+        "sim_batch_s": wall,
+        "sim_batch_flight_steps_per_s": n * n_steps / wall,
+    }
+
+
 def bench(cfg, out_dir: Path) -> dict:
     """Median wall times [s] of the simulation and every estimator on one flight, the batched
     VT's flight-steps per second, the VT's numpy floor, the ratios the goals are set on, the
@@ -108,7 +127,7 @@ def bench(cfg, out_dir: Path) -> dict:
         "smoother": cfg["smoother"],
     }
     out = {"case": setup.case.name}
-    with tqdm(total=7 * repeats + 1, desc="bench", unit="run") as bar:
+    with tqdm(total=7 * repeats + 2, desc="bench", unit="run") as bar:
         flight = fly(setup, progress=False)
         log = flight.log
         bar.update(1)
@@ -123,8 +142,14 @@ def bench(cfg, out_dir: Path) -> dict:
         out["vt_batch_flights"] = n
         out["vt_batch_s"] = batch_s
         out["vt_batch_flight_steps_per_s"] = n * log.n / batch_s
-    # No batched simulator exists yet (issue 14): the key is there, null, until one does.
-    out["sim_batch_flight_steps_per_s"] = None
+        out.update(
+            sim_batch(
+                setup,
+                int(cfg.get("sim_batch_flights", 1000)),
+                float(cfg.get("sim_batch_duration_s", 5.0)),
+                bar,
+            )
+        )
     out["ekf_over_vt"] = out["ekf_s"] / out["vt_s"]
     out["smoother_over_ekf"] = out["smoother_s"] / out["ekf_s"]
     out["ekf_accel_over_ekf"] = out["ekf_accel_s"] / out["ekf_s"]

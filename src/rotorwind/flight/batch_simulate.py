@@ -47,10 +47,13 @@ class _Controllers:
 
     def __init__(self, sases):
         self.sases = list(sases)
+        self.scale = torch.tensor(np.stack([s.scale for s in self.sases]))  # (B, 9)
+        self.threshold = torch.tensor([s.cfg.threshold for s in self.sases])  # (B,)
         self._stack()
 
     def _stack(self):
         self.gain = torch.tensor(np.stack([s.gain for s in self.sases]))  # (B, 4, 9)
+        self.x_lin = torch.tensor(np.stack([s.x_lin for s in self.sases]))  # (B, 9)
         self._refs()
 
     def _refs(self):
@@ -69,12 +72,16 @@ class _Controllers:
         return self.u_ref - (self.gain @ dx).squeeze(-1)
 
     def step_start(self, x: torch.Tensor) -> torch.Tensor:
-        """Each controller's refresh rule at its own state, then the law (as `sas(x)`)."""
+        """Each controller's refresh rule at its own state, then the law (as `sas(x)`): the
+        drift test for all flights at once; only a flight past it goes through its own
+        controller (which repeats the test and redesigns Gamma with scipy)."""
+        drift = ((x[:, :N_REG] - self.x_lin).abs() / self.scale).amax(-1)
+        due = torch.nonzero(drift > self.threshold * (1 - 1e-9)).flatten().tolist()
         changed = False
-        for s, xb in zip(self.sases, x.tolist(), strict=True):
-            before = s.refreshes
-            s(tuple(xb))  # refreshes Gamma if this flight drifted
-            changed |= s.refreshes != before
+        for i in due:  # the 1e-9 margin: the controller's own test decides at the boundary
+            before = self.sases[i].refreshes
+            self.sases[i](tuple(x[i].tolist()))
+            changed |= self.sases[i].refreshes != before
         if changed:
             self._stack()
         return self.law(x)
@@ -155,3 +162,36 @@ def batch_simulate(
         wall_time=time.perf_counter() - start,
         refreshes=[s.refreshes for s in ctl.sases],
     )
+
+
+def level_ensemble(setup, n_flights: int, duration: float | None = None):
+    """Inputs of `batch_simulate` for n_flights of the setup's level case (as `run.fly` builds
+    them), flight i with the wind seed case.seed + i (flight 0 is fly(setup)'s); duration [s]
+    shortens the flights.  Returns (model, sases, wind_half, x0, n_steps, sim, wind_left)."""
+    import copy
+
+    from ..vehicle.dynamics import AnalyticLoads
+    from ..vehicle.trim import trim_level
+    from .lqr import StabilityAugmentation
+    from .run import initial_wind, left_limit_correction
+    from .wind import build_wind
+
+    case, sim = setup.case, setup.sim
+    if setup.plan is not None:
+        raise ConfigError("case.plan", "level_ensemble builds level flights only")
+    model = VehicleModel(setup.params, AnalyticLoads(setup.params))
+    trim = trim_level(model, case.speed, case.altitude, wind=initial_wind(case))
+    sas = StabilityAugmentation(model, trim, setup.lqr)
+    n_steps = round((case.duration if duration is None else duration) / sim.dt)
+    times = np.arange(2 * n_steps + 1) * (sim.dt / 2)
+    wind = build_wind(case.wind, case.speed, case.altitude)
+    if wind.shear is not None:
+        raise ConfigError("case.wind.shear", "the batched simulator has no altitude shear")
+    halves, lefts = [], []
+    for i in range(n_flights):
+        rng = np.random.default_rng(np.random.SeedSequence(case.seed + i).spawn(2)[0])
+        halves.append(wind.sample(times, rng))
+        lefts.append(halves[-1][2::2] + left_limit_correction(wind, n_steps, sim.dt))
+    sases = [copy.deepcopy(sas) for _ in range(n_flights)]
+    x0 = np.tile(np.asarray(trim.state, dtype=float), (n_flights, 1))
+    return model, sases, np.stack(halves), x0, n_steps, sim, np.stack(lefts)
