@@ -99,8 +99,9 @@ def _quoted(overrides) -> str:
 
 @pytest.mark.slow
 def test_small_fan_pipeline_end_to_end(tmp_path):
-    """Tiny budget (surrogate_fixtures.TINY_TRAIN, target relaxed: the plumbing is tested, not
-    the 1 %), a 6 s flight in a case of a user folder, the VT (the EKF runs the same way)."""
+    """Tiny budget (surrogate_fixtures.TINY_TRAIN; the networks' and the schedule's targets
+    relaxed: the plumbing is tested, not the 1 %), a 6 s flight in a case of a user folder,
+    the VT (the EKF runs the same way)."""
     user = tmp_path / "user"
     (user / "case").mkdir(parents=True)
     case = yaml.safe_load((CONF_DIR / "case" / "case3.yaml").read_text())
@@ -116,7 +117,7 @@ def test_small_fan_pipeline_end_to_end(tmp_path):
         f"hydra.searchpath=[file://{user}]",
         "target_pct=100",
         "train_overrides=" + _quoted([*TINY_TRAIN, "logger=csv", "threads=1"]),
-        'verify_overrides=["threads=1"]',
+        'verify_overrides=["threads=1","schedule.target_pct=100"]',
         "estimators=[vt]",
         'estimate_overrides=["score_from_s=2"]',
         cwd=tmp_path,
