@@ -3,8 +3,8 @@
 name: vt
 a_max_mps2: 1.0           # m/s^2, maximum wind acceleration; paper
 accel_sigma_mps2: ${sensors.accel_sigma_mps2}  # m/s^2, R = sigma^2 I; paper (from the sensor config)
-costate: leaky            # literal | leaky | algebraic (MODELING.md s.9); chosen by measurement
-leak_time_s: 0.2          # s, leak time constant of the leaky co-state; assumed, chosen on the case-1 step (docs/estimators.md)
+costate: leaky            # literal | leaky | algebraic (MODELING.md s.9); tuned on the tuning set, docs/tuning.md (study vt_realistic: the best five trials leaky, algebraic 0.32-1.36 m/s, literal 1.05 m/s)
+leak_time_s: 0.0587        # s, leak time constant of the leaky co-state; tuned on the tuning set, docs/tuning.md (study vt_refine_realistic: 0.0587 s with kappa 179; was 0.2 s, chosen on the case-1 step)
 algebraic_gain: 0.01      # lam = gain * G for the algebraic form; assumed
 solver: auto              # auto (parallel below auto_batch flights, else sequential) | parallel (Newton waveform relaxation, same result) | sequential
 auto_batch: 8             # flights from which "auto" runs the sequential solver; measured (B=10: parallel 5.9 s, see README)
@@ -12,5 +12,5 @@ window_samples: 800       # samples in the parallel solver's sliding window; ass
 tol_mps: 1.0e-11          # m/s, parallel-solver convergence; assumed (speed only)
 use_true_state: ${sensors.vt_uses_true_state}  # paper: all states observable exactly for the VT
 missing_true_state: measured  # a log without the true state (CSV, Parquet, real flight): measured (fall back, logged; estimate.npz records state_used) | error (refuse)
-metric: gauss_newton      # gradient (paper: lam' = J^T R^-1 r) | gauss_newton (lam' = kappa K^-1 J^T R^-1 r, beyond the paper); chosen on the case-1 step
-gauss_newton_gain: 20.0   # kappa of the gauss_newton metric [1/(m s)]; assumed, chosen on the case-1 step
+metric: gauss_newton      # gradient (paper: lam' = J^T R^-1 r) | gauss_newton (lam' = kappa K^-1 J^T R^-1 r, beyond the paper); tuned on the tuning set, docs/tuning.md (study vt_refine_realistic)
+gauss_newton_gain: 179.0  # kappa of the gauss_newton metric [1/(m s)]; tuned on the tuning set, docs/tuning.md (study vt_refine_realistic; was 20, chosen on the case-1 step)
