@@ -91,3 +91,34 @@ def test_level_ensemble_flight_zero_is_fly():
     assert np.abs(res.state[0] - single.state).max() <= TOL  # measured 2e-17
     assert np.abs(res.wind[0] - single.wind).max() == 0.0
     assert np.abs(res.wind[1] - single.wind).max() > 0.01  # another turbulence draw
+
+
+PLAN = (
+    "case.plan=[{t_s:0.0,speed_mps:30.0,heading_deg:0.0,climb_mps:0.0},"
+    "{t_s:0.5,speed_mps:30.0,heading_deg:0.0,climb_mps:0.0},"
+    "{t_s:2.5,speed_mps:28.0,heading_deg:0.0,climb_mps:0.0}]"
+)
+
+
+def test_batch_equals_single_with_a_plan(monkeypatch):
+    """A 3 s deceleration plan (moving reference, 13 gain refreshes): the same refreshes and
+    the same flight; measured state 2.2e-11, controls 4.0e-12, accel 2.1e-10 (the redesigns
+    amplify round-off), within TOL."""
+    torch.set_default_dtype(torch.float64)
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        cfg = compose("simulate", overrides=["case=decel", "case.duration_s=3", PLAN])
+    single, got = _captured(run.Setup.from_config(cfg), monkeypatch)
+    assert got["shear"] is None and single.refreshes > 5
+    res = batch_simulate(
+        got["model"],
+        [got["sas"]],
+        got["wind_half"][None],
+        np.asarray(got["x0"], dtype=float)[None],
+        got["n_steps"],
+        got["cfg"],
+        wind_left=got["wind_left"][None],
+    )
+    assert res.refreshes == [single.refreshes]
+    for name in ("state", "controls", "accel"):
+        assert np.abs(getattr(res, name)[0] - getattr(single, name)).max() <= TOL, name
+    assert single.state[-1, 0] < single.state[0, 0] - 0.5  # it did slow down
