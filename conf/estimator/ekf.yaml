@@ -2,10 +2,10 @@
 # R = diag(sigma^2) of the sensor config (paper values); the process noises are the tuning.
 name: ekf
 turbulence_sigma_mps: [0.2, 0.2, 0.2]  # m/s, V = diag(sigma^2) of Eq. (33); paper uses the case's sigma (the evaluation passes it)
-wind_model: random_walk   # random_walk | gauss_markov: process model of the wind states
-wind_process_sigma: 2.0   # m/s/sqrt(s), sqrt of the wind-state random-walk intensity; assumed, tuned on the noise-free case-1 step: max |u_g err| 0.162 / 0.123 / 0.099 / 0.095 m/s at 0.5 / 1 / 2 / 4 (bar 0.11); 2 taken, 4 gains little and doubles the noise variance
+wind_model: random_walk   # random_walk | gauss_markov: process model of the wind states; assumed (not searched by the study, docs/tuning.md)
+wind_process_sigma: 0.0554  # m/s/sqrt(s), sqrt of the wind-state random-walk intensity; tuned on the tuning set, docs/tuning.md (study ekf_realistic, realistic sensors; was 2, chosen on the noise-free case-1 step)
 gauss_markov_time_s: 10.0 # s, correlation time of the gauss_markov wind model; assumed
-state_process_sigma: [0.001, 0.001, 0.001, 1.0e-4, 1.0e-4, 1.0e-4, 0.3, 0.3, 0.3, 0.01, 0.01, 0.01]  # model-error noise per state [unit/sqrt(s)]; assumed, tuned on the noise-free case-1 step: rates 0.3 absorb the moment-model error of the constant derivatives (0.01 left a 0.05 m/s u_g bias), > 0 keeps the Riccati problem stabilisable
+state_process_sigma: [0.001, 0.001, 0.001, 1.0e-4, 1.0e-4, 1.0e-4, 0.00116, 0.00116, 0.00116, 0.01, 0.01, 0.01]  # model-error noise per state [unit/sqrt(s)]; rates (p q r): tuned on the tuning set, docs/tuning.md (study ekf_realistic; was 0.3, chosen on the noise-free case-1 step); velocities, angles, positions assumed (exact kinematics; > 0 keeps the Riccati problem stabilisable)
 refresh_threshold: 0.05   # relative state drift that refreshes A, H, K; paper: 5 %
 rate_ref_factor: 0.01     # rate reference = this * V_f / D [rad/s]; paper (as the LQR)
 refresh_noise_floor: 3.0  # sensor sigmas: a state drift below this many sigmas of its sensor never refreshes (0: the paper's rule, which refreshes on rate noise every ~10 samples); assumed, 3 sigma = the usual significance level
