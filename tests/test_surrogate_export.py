@@ -46,7 +46,10 @@ def test_round_trip_gives_identical_outputs(exported):
     cs = load_coefficient_set(folder)
     for g, fn in (("shroud", cs.shroud), ("rotor", cs.rotor)):
         x = data.splits["grid"].x[0 if g == "shroud" else 6]
-        assert torch.equal(fn(x[:, 0], x[:, 1]), group_forward(net, g, x))
+        ref = group_forward(net, g, x)
+        assert torch.equal(cs._evaluate_reference(g, x[:, 0], x[:, 1]), ref)
+        # the folded fast path (issue 14): the same networks to round-off
+        assert float((fn(x[:, 0], x[:, 1]) - ref).abs().max()) <= 1e-12
     assert torch.equal(cs.controls_ref, data.derivatives.controls_ref)
     assert torch.equal(cs.rotor_rate_derivatives, data.derivatives.rotor_rate)
     assert torch.equal(cs.rotor_control_derivatives, data.derivatives.rotor_control)

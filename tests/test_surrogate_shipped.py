@@ -73,10 +73,14 @@ def test_skipped_networks_change_nothing(shipped, group, second):
     a, b = _box_grid(shipped.box, second, n=41)
     x = torch.stack((a, b), -1).unsqueeze(0).expand(6, -1, -1)
     full = stacked_forward(x, *shipped._groups[group]).T
-    fast = getattr(shipped, group)(a, b)
+    fast = shipped._evaluate_reference(group, a, b)  # the unfolded path skips bit for bit
     assert torch.equal(full, fast)
     assert len(shipped._live[group]) < 6  # something is skipped
-    forces = getattr(shipped, group)(a, b, (0, 1, 2))
+    folded = getattr(shipped, group)(a, b)  # issue 14's folded path: equal to round-off
+    assert float((folded - full).detach().abs().max()) <= 1e-12
+    zero = full.detach().abs().amax(0) == 0  # the zero-by-symmetry columns stay exactly 0
+    assert zero.any() and bool((folded.detach()[:, zero] == 0).all())
+    forces = shipped._evaluate_reference(group, a, b, (0, 1, 2))
     assert torch.equal(forces[:, :3], full[:, :3])
     g_full = torch.autograd.grad(full[:, 2].sum(), (a, b), retain_graph=True)
     g_fast = torch.autograd.grad(forces[:, 2].sum(), (a, b))
