@@ -1,4 +1,4 @@
-# Summary of a hidden-width sweep (issue 7; src/rotorwind/surrogate/width_sweep.py):
+# Summary of a hidden-width sweep (issue 7; src/rotorwind/experiments/width_sweep.py):
 #   python scripts/width_sweep.py sweep_dir=multirun/width_sweep/<time> [compare_dirs=[DIR2]]
 sweep_dir: ???            # multirun directory of `train.py -m +experiment=width_sweep`
 compare_dirs: []          # other sweeps (e.g. another training budget): tabulated beside it, drawn dashed

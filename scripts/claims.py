@@ -12,7 +12,7 @@ from rotorwind.tasks.common import output_dir, report_errors
 @hydra.main(version_base=None, config_path="pkg://rotorwind.conf", config_name="claims")
 @report_errors
 def main(cfg):
-    from rotorwind.evaluation.claims import run
+    from rotorwind.experiments.claims import run
 
     for row in run(cfg, output_dir()):
         print(row)

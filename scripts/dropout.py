@@ -12,7 +12,7 @@ from rotorwind.tasks.common import output_dir, report_errors, setup_torch
 @hydra.main(version_base=None, config_path="pkg://rotorwind.conf", config_name="dropout")
 @report_errors
 def main(cfg):
-    from rotorwind.evaluation.dropout import dropout_study
+    from rotorwind.experiments.dropout import dropout_study
 
     setup_torch()
     out = dropout_study(cfg, output_dir())

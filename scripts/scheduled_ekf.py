@@ -12,7 +12,7 @@ from rotorwind.tasks.common import output_dir, report_errors, setup_torch
 @hydra.main(version_base=None, config_path="pkg://rotorwind.conf", config_name="scheduled_ekf")
 @report_errors
 def main(cfg):
-    from rotorwind.evaluation.scheduled import compare
+    from rotorwind.experiments.scheduled import compare
 
     setup_torch()
     out = output_dir()

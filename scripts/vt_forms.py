@@ -12,7 +12,7 @@ from rotorwind.tasks.common import output_dir, report_errors, setup_torch
 @hydra.main(version_base=None, config_path="pkg://rotorwind.conf", config_name="vt_forms")
 @report_errors
 def main(cfg):
-    from rotorwind.evaluation.vt_forms import compare_forms
+    from rotorwind.experiments.vt_forms import compare_forms
 
     setup_torch()
     out = compare_forms(cfg, output_dir())

@@ -16,7 +16,7 @@ from rotorwind.tasks.common import report_errors
 @hydra.main(version_base=None, config_path="pkg://rotorwind.conf", config_name="width_sweep")
 @report_errors
 def main(cfg):
-    from rotorwind.surrogate.width_sweep import markdown, run
+    from rotorwind.experiments.width_sweep import markdown, run
 
     result = run(cfg)
     print(markdown(result), end="")

@@ -8,7 +8,7 @@ import json
 import pytest
 import yaml
 
-from rotorwind.evaluation.claims import converged, convergence_bar, refresh_rows, refresh_table
+from rotorwind.experiments.claims import converged, convergence_bar, refresh_rows, refresh_table
 from rotorwind.paths import CONF_DIR
 
 PAPER = yaml.safe_load((CONF_DIR / "paper" / "numbers.yaml").read_text())
@@ -50,7 +50,7 @@ def test_refresh_rows_and_header_from_a_sweep_folder(tmp_path):
         (job / ".hydra" / "overrides.yaml").write_text(f"- ekf.refresh_threshold={value}\n")
         res = {"cases": {"case3": {"ekf": _entry(final, window=(32.0, 35.0))}}}
         (job / "results.json").write_text(json.dumps(res))
-    from rotorwind.evaluation.claims import load_sweep
+    from rotorwind.experiments.claims import load_sweep
 
     rows = refresh_rows(load_sweep(tmp_path, "ekf.refresh_threshold"))
     assert [r["case3"]["converged"] for r in rows] == [True, False]

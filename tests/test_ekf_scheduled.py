@@ -244,7 +244,7 @@ def test_out_of_table_error_or_clamp(cfg, vehicle, steady_log):
 
 @pytest.mark.slow
 def test_comparison_command_two_cases(tmp_path):
-    from rotorwind.evaluation.scheduled import compare
+    from rotorwind.experiments.scheduled import compare
 
     cfg = _compose("scheduled_ekf", ["cases=[case1,case3]", "duration_s=2.0"])
     out = compare(cfg, tmp_path)

@@ -10,8 +10,8 @@ import pytest
 from scripts_runner import run_script
 
 from rotorwind.errors import ConfigError
-from rotorwind.evaluation.claims import amax_table, refresh_table
 from rotorwind.evaluation.sweep_summary import SweepSummary
+from rotorwind.experiments.claims import amax_table, refresh_table
 
 SHORT = ["duration_s=2.0", "coefficients=analytic"]
 

@@ -11,15 +11,15 @@ from scripts_runner import run_script
 from surrogate_fixtures import TINY_TRAIN, compose_train
 
 from rotorwind.errors import ConfigError, RotorwindError
-from rotorwind.paths import CHECKPOINT_DIR, CONF_DIR
-from rotorwind.surrogate.data import NAMES
-from rotorwind.surrogate.width_sweep import (
+from rotorwind.experiments.width_sweep import (
     combined_verdict,
     run,
     smallest,
     smallest_from_here_on,
     verdict,
 )
+from rotorwind.paths import CHECKPOINT_DIR, CONF_DIR
+from rotorwind.surrogate.data import NAMES
 
 ZERO = ("Cy", "Cl", "Cn", "CyT")
 

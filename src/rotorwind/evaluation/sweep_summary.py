@@ -24,7 +24,7 @@ def summarise(kind: str, sweep_dir: Path, out_dir: Path, confidence: float = 0.9
     """The summary of one sweep folder into out_dir (the figure, JSON and markdown table).
     `width`: target_pct and claim_min_width of the network-width summary."""
     if kind == "width":
-        from ..surrogate.width_sweep import run as width_summary
+        from ..experiments.width_sweep import run as width_summary
 
         return width_summary({"sweep_dir": str(sweep_dir), "compare_dirs": [], **width}, out_dir)
     if kind == "monte_carlo":
@@ -32,7 +32,7 @@ def summarise(kind: str, sweep_dir: Path, out_dir: Path, confidence: float = 0.9
 
         return aggregate({"sweep_dir": str(sweep_dir), "confidence": confidence}, out_dir)
     if kind in ("amax", "refresh"):
-        from .claims import run as claim
+        from ..experiments.claims import run as claim
 
         return claim({"claim": kind, "sweep_dir": str(sweep_dir)}, out_dir)
     raise ConfigError("hydra.callbacks.sweep_summary.kind", f"unknown {kind!r}; one of {KINDS}")

@@ -27,12 +27,12 @@ from ..atomic import write_json, write_text
 from ..config import number, to_plain
 from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
+from ..evaluation.evaluate import case_config, estimator_config, score_case
+from ..evaluation.metrics import final_window
 from ..flight.figures import plt, save_figure
 from ..flight.run import Setup, fly, versions
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
-from .evaluate import case_config, estimator_config, score_case
-from .metrics import final_window
 
 FILTERS = (("ekf", "ekf"), ("ekf_scheduled", "scheduled"))  # result name, config key
 COMPONENTS = ("u_g", "v_g", "w_g")

@@ -10,11 +10,11 @@ import numpy as np
 from ..atomic import write_json
 from ..config import to_plain
 from ..estimation.factory import build_estimator, coefficient_set, estimate
+from ..evaluation.metrics import step_response
 from ..flight.figures import plt, save_figure
 from ..flight.run import Setup, fly
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
-from .metrics import step_response
 
 ZERO_NOISE = {
     "accel_sigma_mps2": 0.0,

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from .. import config as C
 from ..atomic import write_json, write_text
 from ..errors import ConfigError, RotorwindError
-from .data import NAMES
+from ..surrogate.data import NAMES
 
 SUMMARY = "train_summary.json"
 HELD_OUT = ("data_seed", "n_test", "grid_points")  # what makes the errors of two sweeps comparable
