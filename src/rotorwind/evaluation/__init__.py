@@ -1,1 +1,2 @@
-"""Evaluation: the paper's cases end to end, metrics, tables, figures, Monte Carlo, benchmark."""
+"""Evaluation library: the paper's cases end to end, metrics, bounds, tables, Monte Carlo
+aggregate, benchmark.  The experiment drivers live in `rotorwind.experiments`."""
