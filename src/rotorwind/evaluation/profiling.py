@@ -1,6 +1,7 @@
 """Where the time of each `make bench` figure goes (issue 14): a cProfile of each figure.
 
     python -m rotorwind.evaluation.profiling [OUT.json] [batch_flights] [figure,figure,...]
+    python -m rotorwind.evaluation.profiling --ab [vt,ekf] [repeats]   (folded vs unfolded)
 
 Runs the bench config's case-3 flight, then the VT, EKF, ekf_accel, smoother and the batched
 VT under cProfile, one figure at a time, and reports per figure the hot functions' share of
@@ -92,6 +93,48 @@ def profile_figures(cfg, batch_flights: int = 100, top: int = 15, figures=FIGURE
     return out
 
 
+def ab_networks(cfg, names=("vt", "ekf"), repeats: int = 3) -> dict:
+    """Wall times [s] of each estimator on the bench flight with the folded network
+    evaluation and with the unfolded reference path, interleaved in one process (ABBA...),
+    their median ratio and the largest wind difference [m/s]."""
+    import numpy as np
+    import torch
+
+    from ..config import to_plain
+    from ..estimation.factory import build_estimator, estimate
+    from ..flight.run import Setup, fly
+    from ..flight.sensors import SensorNoise
+    from ..surrogate.export import load_coefficient_set
+    from ..vehicle.params import VehicleParams
+
+    cfg = to_plain(cfg)
+    torch.set_num_threads(int(cfg.get("threads", 1)))
+    setup = Setup.from_config(cfg)
+    params = VehicleParams.from_config(cfg["vehicle"])
+    sensors = SensorNoise.from_config(cfg["sensors"])
+    log = fly(setup, progress=False).log
+    fast, ref = load_coefficient_set(None, params), load_coefficient_set(None, params)
+    ref._evaluate = ref._evaluate_reference  # the unfolded path on this instance only
+    out = {}
+    for name in names:
+        ests = {
+            k: build_estimator(cfg[name], params, sensors, c)
+            for k, c in (("ref", ref), ("fast", fast))
+        }
+        times, wind = {"ref": [], "fast": []}, {}
+        for rep in range(repeats):
+            for k in ("ref", "fast") if rep % 2 == 0 else ("fast", "ref"):
+                start = time.perf_counter()
+                wind[k] = estimate(ests[k], log)[0].wind
+                times[k].append(time.perf_counter() - start)
+        out[name] = {
+            **{f"{k}_s": v for k, v in times.items()},
+            "median_ratio_fast_over_ref": float(np.median(times["fast"]) / np.median(times["ref"])),
+            "max_wind_difference_mps": float(np.abs(wind["ref"] - wind["fast"]).max()),
+        }
+    return out
+
+
 def bench_config(overrides=()):
     """The composed bench config (vt, ekf, ekf_accel, smoother)."""
     from hydra import compose, initialize_config_dir
@@ -104,6 +147,11 @@ def bench_config(overrides=()):
 
 
 def main(argv) -> None:
+    if len(argv) > 1 and argv[1] == "--ab":  # --ab [vt,ekf]: folded vs unfolded networks
+        names = tuple(argv[2].split(",")) if len(argv) > 2 else ("vt", "ekf")
+        repeats = int(argv[3]) if len(argv) > 3 else 3
+        print(json.dumps(ab_networks(bench_config(), names, repeats), indent=1))
+        return
     path = argv[1] if len(argv) > 1 else "profile.json"
     flights = int(argv[2]) if len(argv) > 2 else 100
     figures = tuple(argv[3].split(",")) if len(argv) > 3 else FIGURES
