@@ -46,126 +46,33 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 import torch
 
-from .. import config as C
-from ..errors import ConfigError, RotorwindError, TrimError
+from ..errors import RotorwindError, TrimError
 from ..gcpause import without_gc
 from ..vehicle.trim import trim_level
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
-from .ekf import EKFConfig, KalmanBucyFilter, _initial_state
-from .relaxation import WindowRelaxation, _chain, linear_rk4
+from .ekf import EKFConfig, KalmanBucyFilter
+from .ekf_gain_table import (
+    OUT_OF_TABLE,
+    SCHEDULE_KEYS,
+    GainTable,
+    ScheduleConfig,
+    schedule_variables,
+)
+from .ekf_scheduled_solvers import _ScheduledRelaxation, _ScheduledSequential
 
-OUT_OF_TABLE = ("clamp", "error")
-SCHEDULE_KEYS = ("airspeed", "altitude")
-
-
-@dataclass(frozen=True)
-class ScheduleConfig:
-    """Grid of the gain table and what to do outside it."""
-
-    airspeed_nodes: tuple  # m/s, increasing
-    altitude_nodes: tuple  # m, increasing
-    out_of_table: str = "clamp"
-
-    @classmethod
-    def from_config(cls, cfg, prefix: str = "estimator.") -> ScheduleConfig:
-        cfg = C.to_plain(cfg)
-        sched = C.get(cfg, "schedule", prefix)
-        p = prefix + "schedule."
-        if not isinstance(sched, dict):
-            raise ConfigError(prefix + "schedule", f"expected a mapping, got {sched!r}")
-        policy = str(C.get(sched, "out_of_table", p))
-        if policy not in OUT_OF_TABLE:
-            raise ConfigError(p + "out_of_table", f"unknown {policy!r}; one of {OUT_OF_TABLE}")
-        return cls(
-            airspeed_nodes=_axis(sched, "airspeed_range_mps", "airspeed_nodes", p),
-            altitude_nodes=_axis(sched, "altitude_range_m", "altitude_nodes", p),
-            out_of_table=policy,
-        )
-
-
-def _axis(cfg, range_key, nodes_key, prefix):
-    lo, hi = C.vector(cfg, range_key, 2, prefix, lo=0.0)
-    if not hi > lo:
-        raise ConfigError(prefix + range_key, f"need [low, high] with high > low, got {[lo, hi]}")
-    n = C.get(cfg, nodes_key, prefix)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-        raise ConfigError(prefix + nodes_key, f"expected an integer >= 2, got {n!r}")
-    return tuple(float(v) for v in np.linspace(lo, hi, n))
-
-
-class GainTable:
-    """Arrays tabulated on a (V, h) grid, bilinear in between.
-
-    values: name -> (nV, nh, ...) arrays.  `locate` finds the cell and the weights of points
-    (clamped into the grid, with masks of the points that were outside); `interpolate` blends
-    the four corners.  Exact at the nodes and for tables linear in (V, h) (to round-off).
-    """
-
-    def __init__(self, airspeed, altitude, values: dict):
-        self.axes = (np.asarray(airspeed, dtype=float), np.asarray(altitude, dtype=float))
-        for name, ax in zip(SCHEDULE_KEYS, self.axes, strict=True):
-            if ax.ndim != 1 or ax.size < 2 or not (np.diff(ax) > 0).all():
-                raise RotorwindError(f"gain table: {name} nodes must be >= 2 and increasing")
-        shape = tuple(ax.size for ax in self.axes)
-        for name, v in values.items():
-            if v.shape[:2] != shape:
-                raise RotorwindError(f"gain table: '{name}' is {v.shape[:2]}, grid {shape}")
-        self.values = values
-
-    def locate(self, V, h):
-        """Corners and weights of points V, h (...,): (corners (..., 4) flat node indices,
-        weights (..., 4), outside (2, ...) masks of the points beyond each axis' range, which
-        get the edge value)."""
-        cells, outside = [], []
-        for ax, s in zip(self.axes, (V, h), strict=True):
-            s = np.asarray(s, dtype=float)
-            out = (s < ax[0]) | (s > ax[-1]) | ~np.isfinite(s)
-            s = np.clip(np.nan_to_num(s, nan=ax[0]), ax[0], ax[-1])
-            i = np.clip(np.searchsorted(ax, s, side="right") - 1, 0, ax.size - 2)
-            cells.append((i, (s - ax[i]) / (ax[i + 1] - ax[i])))
-            outside.append(out)
-        (i, a), (j, b) = cells
-        nh = self.axes[1].size
-        corners = np.stack([i * nh + j, (i + 1) * nh + j, i * nh + j + 1, (i + 1) * nh + j + 1], -1)
-        weights = np.stack([(1 - a) * (1 - b), a * (1 - b), (1 - a) * b, a * b], -1)
-        return (corners, weights), np.stack(outside)
-
-    def interpolate(self, name: str, cells):
-        """values[name] at the located points: (..., *entry shape).  At a node the weights
-        are (1, 0, 0, 0) (or a permutation), so the node's entry comes back exactly."""
-        corners, weights = cells
-        v = self.values[name]
-        flat = v.reshape(v.shape[0] * v.shape[1], -1)
-        out = np.einsum("...k,...kf->...f", weights, flat[corners])
-        return out.reshape(*weights.shape[:-1], *v.shape[2:])
-
-
-def schedule_variables(s: np.ndarray):
-    """(V, h) of augmented states s (..., 15): airspeed |v - R_bi w| [m/s] relative to the
-    estimated wind s[12:15] (NED), altitude -z [m]."""
-    phi, th, psi = s[..., 3], s[..., 4], s[..., 5]
-    cf, sf, ct, st, cp, sp = (
-        np.cos(phi),
-        np.sin(phi),
-        np.cos(th),
-        np.sin(th),
-        np.cos(psi),
-        np.sin(psi),
-    )
-    ug, vg, wg = s[..., 12], s[..., 13], s[..., 14]
-    # R_ib^T w, R_ib body -> NED (3-2-1), as vehicle.dynamics.wind_in_body
-    wb = (
-        ct * cp * ug + ct * sp * vg - st * wg,
-        (sf * st * cp - cf * sp) * ug + (sf * st * sp + cf * cp) * vg + sf * ct * wg,
-        (cf * st * cp + sf * sp) * ug + (cf * st * sp - sf * cp) * vg + cf * ct * wg,
-    )
-    V = np.sqrt(sum((s[..., k] - wb[k]) ** 2 for k in range(3)))
-    return V, -s[..., 11]
+__all__ = [
+    "OUT_OF_TABLE",
+    "SCHEDULE_KEYS",
+    "GainTable",
+    "ScheduleConfig",
+    "ScheduledKalmanFilter",
+    "schedule_variables",
+]
 
 
 class _FloatModel:
@@ -350,194 +257,3 @@ class ScheduledKalmanFilter(KalmanBucyFilter):
             info,
             [{"wind_var": run.pvar[i]} for i in range(B)],
         )
-
-
-def _affine_rk4(d, M, KC, gap, dt, rho=None):
-    """One RK4 step of the error system e' = (M + gap_k KC) e for W rows at once.
-
-    d (W, 15) start deviations; M = A_a - K C and KC (15, 15); gap (W, 4): 1 at stages without
-    innovation (dropouts), or None; rho (W, 4, 15): residuals added to stages 2-4 and to the
-    end (None: zero).  Returns the stages (W, 4, 15) and the end (W, 15): `ekf._rk4_error_step`
-    with one matrix for the whole window, so each product is one (W, 15) x (15, 15) GEMM."""
-    Mt, KCt = M.T, KC.T
-
-    def slope(k, v):
-        out = v @ Mt
-        return out if gap is None else out + gap[:, k, None] * (v @ KCt)
-
-    rows = None if rho is None else [rho[:, k] for k in range(4)]
-    return linear_rk4(d, slope, rows, dt, 1)
-
-
-def _transitions(M, KC, oks, dt):
-    """Phi (W, 15, 15) of each step for the window's innovation masks oks (W, 4): one RK4
-    transition per dropout pattern (ok at the step's start, at its end), gathered per step."""
-    ok0, ok1 = oks[:, 0].astype(int), oks[:, 3].astype(int)
-    code = 2 * ok0 + ok1
-    Phi = np.empty((4, 15, 15))
-    for pat in np.unique(code):
-        p0, p1 = pat // 2, pat % 2
-        okp = np.array([p0, p0 * p1, p0 * p1, p1], dtype=float)
-        gap = None if okp.all() else np.broadcast_to(1.0 - okp, (15, 4))
-        _, end = _affine_rk4(np.eye(15), M, KC, gap, dt)
-        Phi[pat] = end.T  # row r of the result is Phi applied to e_r
-    return Phi[code]
-
-
-class _Run:
-    """What both solvers share: inputs, outputs, lookups at committed nodes, RK4 steps."""
-
-    def __init__(self, flt: ScheduledKalmanFilter, table: GainTable, b: Batch, z, u):
-        self.flt, self.cfg, self.table, self.dt, self.t = flt, flt.cfg, table, b.dt, b.t
-        self.B, self.N = b.valid.shape
-        self.wind = np.zeros((self.B, self.N, 3))
-        self.pvar = np.zeros((self.B, self.N, 3))
-        self.innov = np.zeros((self.B, self.N))
-        self.lookups = np.zeros(self.B, dtype=int)
-        self.clamped = np.zeros((self.B, 2), dtype=int)
-        self.clamped_any = np.zeros(self.B, dtype=int)
-        self.s0 = np.concatenate([_initial_state(b, z).numpy(), np.zeros((self.B, 3))], 1)
-
-    def lookup(self, s):
-        """K (..., 15, 12) at states s (..., 15) and the located cells (clamped)."""
-        cells, outside = self.table.locate(*schedule_variables(s))
-        return self.table.interpolate("K", cells), cells, outside
-
-    def record(self, i, rows, nodes, z, ok):
-        """Outputs at samples `rows` of flight i from committed nodes (n, 15); counts their
-        lookups and applies the out-of-table policy."""
-        cells, outside = self.table.locate(*schedule_variables(nodes))
-        self.wind[i, rows] = nodes[:, 12:]
-        self.pvar[i, rows] = self.table.interpolate("pww", cells)
-        e = (z - nodes[:, :12]) * ok[:, None]
-        self.innov[i, rows] = np.sqrt((e * e).sum(-1))
-        self.lookups[i] += len(nodes)
-        self.clamped[i] += outside.sum(1)
-        self.clamped_any[i] += int(outside.any(0).sum())
-        if self.flt.schedule.out_of_table == "error" and outside.any():
-            k = int(np.argmax(outside.any(0)))
-            V, h = schedule_variables(nodes[k])
-            lo, hi = self.table.axes[0][[0, -1]], self.table.axes[1][[0, -1]]
-            raise RotorwindError(
-                f"scheduled EKF: the estimate left the gain table at t = "
-                f"{self.t[rows][k]:.2f} s (flight {i}): airspeed {V:.2f} m/s in "
-                f"[{lo[0]:g}, {lo[1]:g}], altitude {h:.1f} m in [{hi[0]:g}, {hi[1]:g}] "
-                "(estimator.schedule.*_range; or out_of_table: clamp)"
-            )
-
-    def slope(self, s, K, un, zz, ok, call=None):
-        """Eq. (35) at augmented states s (B', 15) with gains K (B', 15, 12): torch in and out."""
-        f = (call or self.flt.model.rhs)(s[:, :12], un, s[:, 12:])
-        corr = torch.einsum("bij,bj->bi", K, (zz - s[:, :12]) * ok[:, None])
-        return torch.cat([f + corr[:, :12], corr[:, 12:] - self.flt.wind_decay * s[:, 12:]], 1)
-
-    def rk4(self, s, K, un, z0, z1, ok0, ok1, call=None):
-        """One RK4 step of the filter from s (B', 15) over dt, K held; measurements linear in
-        between (their mean at the midpoint), controls held, as the refreshed filter."""
-        dt = self.dt
-        zm, okm = (z0 + z1) / 2, ok0 * ok1
-        k1 = self.slope(s, K, un, z0, ok0, call)
-        k2 = self.slope(s + dt / 2 * k1, K, un, zm, okm, call)
-        k3 = self.slope(s + dt / 2 * k2, K, un, zm, okm, call)
-        k4 = self.slope(s + dt * k3, K, un, z1, ok1, call)
-        return s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
-class _ScheduledSequential(_Run):
-    """The reference: Eq. (35) sample by sample, one lookup per sample, batched over flights."""
-
-    def __init__(self, flt, table, b, z, u):
-        super().__init__(flt, table, b, z, u)
-        self.z, self.u = z, u
-        self.ok = b.valid.to(torch.float64)
-
-    def run(self):
-        s = self.s0.copy()
-        zn, okn = self.z.numpy(), self.ok.numpy()
-        for n in range(self.N):
-            for i in range(self.B):
-                self.record(i, [n], s[i : i + 1], zn[i, n : n + 1], okn[i, n : n + 1])
-            if n == self.N - 1:
-                break
-            K, _, _ = self.lookup(s)
-            st = self.rk4(
-                torch.from_numpy(s),
-                torch.from_numpy(K),
-                self.u[:, n],
-                self.z[:, n],
-                self.z[:, n + 1],
-                self.ok[:, n],
-                self.ok[:, n + 1],
-            )
-            s = st.numpy().copy()
-            if not np.isfinite(s).all():
-                raise RotorwindError(f"scheduled EKF diverged at t = {self.t[n]:.2f} s")
-
-    def info(self):
-        return {"solver": "sequential"}
-
-
-class _ScheduledRelaxation(_Run, WindowRelaxation):
-    """Newton waveform relaxation of the scheduled filter's RK4 recursion (sliding window).
-
-    The window machinery is `relaxation.WindowRelaxation`'s; the gains are the table's at each
-    step's start, and the iteration matrix one per flight and sweep (see `_linearise`)."""
-
-    def __init__(self, flt, table, b, z, u):
-        _Run.__init__(self, flt, table, b, z, u)
-        WindowRelaxation.__init__(self, flt, b, z, u, self.s0)
-        for i in range(self.B):
-            self.record(i, [0], self.s0[i : i + 1], self.z[i, :1], self.ok[i, :1])
-
-    def _linearise(self):
-        """K of each step (the table's at its start node), and the plan (M, KC) (B, 15, 15):
-        the recursion linearised about the stored points, with one iteration matrix per
-        flight and sweep: A_a and K of the table at the window's front (the table's A
-        instead of the Jacobian at the estimate, and K's slow variation, only cost sweeps)."""
-        K, _, _ = self.lookup(self.G[:, :-1])  # (B, W, 15, 12): the gain of each step
-        Kf, cells, _ = self.lookup(self.G[:, 0])
-        KC = np.zeros((self.B, 15, 15))
-        KC[..., :12] = Kf
-        M = self.table.interpolate("Aa", cells) - KC
-        return K, (M, KC)
-
-    def _solve(self, plan, oks, rho):
-        """The affine chain per flight, each with its one iteration matrix."""
-        B, W, dt = self.B, self.W, self.dt
-        M, KC = plan
-        d = np.zeros((B, W + 1, 15))
-        dst = np.zeros((B, W, 4, 15))
-        for i in range(B):
-            gap = None if oks[i].all() else 1.0 - oks[i]
-            _, c = _affine_rk4(np.zeros((W, 15)), M[i], KC[i], gap, dt, rho[i])
-            Phi = _transitions(M[i], KC[i], oks[i], dt)
-            d[i] = _chain(Phi[None], c[None])[0]
-            dst[i], _ = _affine_rk4(d[i, :-1], M[i], KC[i], gap, dt, rho[i])
-        return d, dst
-
-    def _record(self, i, c, refreshes):
-        """Outputs of window nodes 1..c of flight i (lookups counted, out-of-table policy)."""
-        f0 = self.front[i]
-        rows = np.arange(f0 + 1, f0 + c + 1)
-        self.record(i, rows, self.G[i, 1 : c + 1], self.z[i, rows], self.ok[i, rows])
-
-    def _steps(self, i, m, rhs):
-        """m sequential RK4 steps of flight i from its front (where the sweeps stall)."""
-        f0 = self.front[i]
-        s = torch.from_numpy(self.G[i, :1].copy())
-        for n in range(m):
-            a = f0 + n
-            K, _, _ = self.lookup(s.numpy())
-            z0, z1 = (
-                torch.from_numpy(self.z[i, a : a + 1]),
-                torch.from_numpy(self.z[i, a + 1 : a + 2]),
-            )
-            ok0 = torch.from_numpy(self.ok[i, a : a + 1])
-            ok1 = torch.from_numpy(self.ok[i, a + 1 : a + 2])
-            un = torch.from_numpy(self.u[i, a : a + 1])
-            s = self.rk4(s, torch.from_numpy(K), un, z0, z1, ok0, ok1, rhs)
-            if not bool(torch.isfinite(s).all()):
-                raise RotorwindError(f"scheduled EKF diverged at t = {self.t[a]:.2f} s")
-            self.G[i, n + 1] = s[0].numpy()
-        # Unlike the refreshed filter's, these nodes count as never swept in sweeps_per_sample.
-        self.age[i, 1 : m + 1] = 0

@@ -1,7 +1,8 @@
 """Newton waveform relaxation of an extended Kalman-Bucy filter's RK4 recursion.
 
-The window machinery of the parallel solvers of both EKFs: `ekf._Relaxation` (gains refreshed
-along the trajectory) and `ekf_scheduled._ScheduledRelaxation` (gains looked up in a table).
+The window machinery of the parallel solvers of both EKFs: `ekf_parallel._Relaxation` (gains
+refreshed along the trajectory) and `ekf_scheduled_solvers._ScheduledRelaxation` (gains looked up
+in a table).
 A sweep evaluates Eq. (35) at every RK4 stage point of a window sliding along the flight (one
 batched model call), measures how far the stored points are from RK4 with those slopes, and
 moves them by the solution of the recursion linearised about them: an affine chain

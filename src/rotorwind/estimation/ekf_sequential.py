@@ -1,0 +1,71 @@
+"""The EKF's sequential solver, the reference: Eq. (35) sample by sample with RK4."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ..errors import RotorwindError
+from .base import Batch
+
+
+def _initial_state(b: Batch, z: torch.Tensor) -> torch.Tensor:
+    """x_e(0) = x(0) (paper): the log's known initial state when the batch carries one (a
+    simulated flight starts from its trim), else the first valid measurement."""
+    return b.x0 if b.x0 is not None else z[:, 0]
+
+
+def sequential(flt, b: Batch, z, u, scales):
+    """The reference: Eq. (35) sample by sample with RK4, gains refreshed on the way."""
+    B, N = b.valid.shape
+    valid = b.valid.to(torch.float64).unsqueeze(-1)
+    dt = b.dt
+    xe = _initial_state(b, z).clone()  # x_e(0) = x(0)
+    we = torch.zeros(B, 3, dtype=torch.float64)
+    K = torch.zeros(B, 15, 12, dtype=torch.float64)
+    Pww = np.zeros((B, 3, 3))
+    lin_pt = [None] * B
+    refreshes = np.zeros(B, dtype=int)
+    wind = np.zeros((B, N, 3))
+    pvar = np.zeros((B, N, 3))
+    innov = np.zeros((B, N))
+
+    def refresh(i, n):
+        A, H = flt._jacobians(xe[i], u[i, n], we[i])
+        Ki, P = flt.gain(A, H)
+        K[i] = torch.from_numpy(Ki)
+        Pww[i] = P[12:, 12:]
+        lin_pt[i] = np.concatenate([xe[i, :9].numpy(), we[i].numpy()])
+        refreshes[i] += 1
+
+    def deriv(x, w, un, zz, ok):
+        f = flt.model.rhs(x, un, w)
+        e = (zz - x) * ok
+        corr = torch.einsum("bij,bj->bi", K, e)
+        return f + corr[:, :12], corr[:, 12:] - flt.wind_decay * w
+
+    for i in range(B):
+        refresh(i, 0)
+    refreshes[:] = 0  # the initial design is not a refresh
+    for n in range(N):
+        wind[:, n] = we.numpy()
+        pvar[:, n] = np.diagonal(Pww, axis1=1, axis2=2)
+        innov[:, n] = ((z[:, n] - xe) * valid[:, n]).norm(dim=-1).numpy()
+        pt = np.concatenate([xe[:, :9].numpy(), we.numpy()], axis=1)
+        for i in range(B):
+            if np.max(np.abs(pt[i] - lin_pt[i]) / scales) > flt.cfg.refresh_threshold:
+                refresh(i, n)
+        if n == N - 1:
+            break
+        un, z0, z1 = u[:, n], z[:, n], z[:, n + 1]
+        ok0, ok1 = valid[:, n], valid[:, n + 1]
+        zm, okm = (z0 + z1) / 2, ok0 * ok1
+        k1 = deriv(xe, we, un, z0, ok0)
+        k2 = deriv(xe + dt / 2 * k1[0], we + dt / 2 * k1[1], un, zm, okm)
+        k3 = deriv(xe + dt / 2 * k2[0], we + dt / 2 * k2[1], un, zm, okm)
+        k4 = deriv(xe + dt * k3[0], we + dt * k3[1], un, z1, ok1)
+        xe = xe + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        we = we + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        if not bool(torch.isfinite(xe).all()):
+            raise RotorwindError(f"EKF diverged at t = {b.t[n]:.2f} s")
+    return wind, pvar, innov, refreshes, {"solver": "sequential"}
