@@ -55,7 +55,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError
 from ..gcpause import without_gc
 from . import ekf_model
@@ -95,45 +95,45 @@ class EKFConfig:
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> EKFConfig:
-        cfg = C.to_plain(cfg)
-        wm = str(C.get(cfg, "wind_model", prefix))
+        cfg = config.to_plain(cfg)
+        wm = str(config.get(cfg, "wind_model", prefix))
         if wm not in WIND_MODELS:
             raise ConfigError(prefix + "wind_model", f"unknown {wm!r}; one of {WIND_MODELS}")
-        intensity = str(C.get(cfg, "measurement_intensity", prefix))
+        intensity = str(config.get(cfg, "measurement_intensity", prefix))
         if intensity not in INTENSITIES:
             raise ConfigError(
                 prefix + "measurement_intensity", f"unknown {intensity!r}; one of {INTENSITIES}"
             )
-        jac = str(C.get(cfg, "jacobian", prefix))
+        jac = str(config.get(cfg, "jacobian", prefix))
         if jac not in JACOBIANS:
             raise ConfigError(prefix + "jacobian", f"unknown {jac!r}; one of {JACOBIANS}")
-        solver = str(C.get(cfg, "solver", prefix))
+        solver = str(config.get(cfg, "solver", prefix))
         if solver not in SOLVERS:
             raise ConfigError(prefix + "solver", f"unknown solver {solver!r}; one of {SOLVERS}")
         return cls(
             state_sigma=tuple(float(s) for s in state_sigma),
-            turbulence_sigma=C.vector(cfg, "turbulence_sigma_mps", 3, prefix, lo=0.0),
+            turbulence_sigma=config.vector(cfg, "turbulence_sigma_mps", 3, prefix, lo=0.0),
             wind_model=wm,
-            wind_process_sigma=C.positive(cfg, "wind_process_sigma", prefix),
-            gauss_markov_time=C.positive(cfg, "gauss_markov_time_s", prefix),
-            state_process_sigma=C.vector(
+            wind_process_sigma=config.positive(cfg, "wind_process_sigma", prefix),
+            gauss_markov_time=config.positive(cfg, "gauss_markov_time_s", prefix),
+            state_process_sigma=config.vector(
                 cfg, "state_process_sigma", 12, prefix, lo=0.0, strict_lo=True
             ),
-            refresh_threshold=C.positive(cfg, "refresh_threshold", prefix),
-            rate_ref_factor=C.positive(cfg, "rate_ref_factor", prefix),
-            refresh_noise_floor=C.number(cfg, "refresh_noise_floor", prefix, lo=0.0),
+            refresh_threshold=config.positive(cfg, "refresh_threshold", prefix),
+            rate_ref_factor=config.positive(cfg, "rate_ref_factor", prefix),
+            refresh_noise_floor=config.number(cfg, "refresh_noise_floor", prefix, lo=0.0),
             jacobian=jac,
             measurement_intensity=intensity,
             initial_state=_choice(cfg, "initial_state", ("truth", "measurement"), prefix),
             solver=solver,
-            window=int(C.number(cfg, "window_samples", prefix, lo=1)),
-            tol=C.positive(cfg, "tol", prefix),
-            max_sweeps=int(C.number(cfg, "max_sweeps", prefix, lo=1)),
+            window=int(config.number(cfg, "window_samples", prefix, lo=1)),
+            tol=config.positive(cfg, "tol", prefix),
+            max_sweeps=int(config.number(cfg, "max_sweeps", prefix, lo=1)),
         )
 
 
 def _choice(cfg, key, allowed, prefix):
-    value = str(C.get(cfg, key, prefix))
+    value = str(config.get(cfg, key, prefix))
     if value not in allowed:
         raise ConfigError(prefix + key, f"unknown {value!r}; one of {allowed}")
     return value

@@ -27,7 +27,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 import torch
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError, RotorwindError
 from ..gcpause import without_gc
 from ..vehicle.dynamics import attitude_trig, rotation_body_to_ned, wind_in_body
@@ -53,48 +53,48 @@ class AccelFilterConfig:
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> AccelFilterConfig:
-        cfg = C.to_plain(cfg)
-        wm = str(C.get(cfg, "wind_model", prefix))
+        cfg = config.to_plain(cfg)
+        wm = str(config.get(cfg, "wind_model", prefix))
         if wm not in (*MODELS, "auto"):
             raise ConfigError(prefix + "wind_model", f"unknown {wm!r}; one of {MODELS} or auto")
-        raw = C.get(cfg, "wind_params", prefix)
+        raw = config.get(cfg, "wind_params", prefix)
         params = {
-            m: C.vector(
+            m: config.vector(
                 raw, m, len(parameter_names(m)), prefix + "wind_params.", lo=0.0, strict_lo=True
             )
             for m in MODELS
             if m in raw or m == wm
         }
-        tune_on = C.get(cfg, "tune", prefix)
+        tune_on = config.get(cfg, "tune", prefix)
         if not isinstance(tune_on, bool):
             raise ConfigError(prefix + "tune", f"expected true or false, got {tune_on!r}")
         if wm == "auto" and not tune_on:
             raise ConfigError(prefix + "wind_model", "auto needs tune: true (the likelihood picks)")
-        tcfg = dict(C.get(cfg, "tuning", prefix))
+        tcfg = dict(config.get(cfg, "tuning", prefix))
         if wm != "auto":
             tcfg["models"] = [wm]
         tcfg["start"] = {m: list(params.get(m, ())) for m in tcfg["models"]}
         for m in tcfg["models"]:
             if m not in params:
                 raise ConfigError(prefix + f"wind_params.{m}", "missing (the tuning starts there)")
-        flag = C.get(cfg, "state_noise_in_R", prefix)
+        flag = config.get(cfg, "state_noise_in_R", prefix)
         if not isinstance(flag, bool):
             raise ConfigError(prefix + "state_noise_in_R", f"expected true or false, got {flag!r}")
         return cls(
             state_sigma=tuple(float(s) for s in state_sigma),
-            accel_sigma=C.positive(cfg, "accel_sigma_mps2", prefix),
+            accel_sigma=config.positive(cfg, "accel_sigma_mps2", prefix),
             state_noise_in_R=flag,
             wind_model=wm,
             wind_params=params,
             tune=tune_on,
             tuning=TuningConfig.from_config(tcfg, prefix + "tuning."),
-            passes=int(C.number(cfg, "linearisation_passes", prefix, lo=1)),
+            passes=int(config.number(cfg, "linearisation_passes", prefix, lo=1)),
             prior=Prior(
-                C.positive(cfg, "initial_wind_sigma_mps", prefix),
-                C.positive(cfg, "initial_wind_rate_sigma_mps2", prefix),
+                config.positive(cfg, "initial_wind_sigma_mps", prefix),
+                config.positive(cfg, "initial_wind_rate_sigma_mps2", prefix),
             ),
-            airspeed_floor=C.positive(cfg, "airspeed_floor_mps", prefix),
-            chunk=int(C.number(cfg, "linearisation_chunk_samples", prefix, lo=1)),
+            airspeed_floor=config.positive(cfg, "airspeed_floor_mps", prefix),
+            chunk=int(config.number(cfg, "linearisation_chunk_samples", prefix, lo=1)),
         )
 
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError, RotorwindError
 
 OUT_OF_TABLE = ("clamp", "error")
@@ -24,12 +24,12 @@ class ScheduleConfig:
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> ScheduleConfig:
-        cfg = C.to_plain(cfg)
-        sched = C.get(cfg, "schedule", prefix)
+        cfg = config.to_plain(cfg)
+        sched = config.get(cfg, "schedule", prefix)
         p = prefix + "schedule."
         if not isinstance(sched, dict):
             raise ConfigError(prefix + "schedule", f"expected a mapping, got {sched!r}")
-        policy = str(C.get(sched, "out_of_table", p))
+        policy = str(config.get(sched, "out_of_table", p))
         if policy not in OUT_OF_TABLE:
             raise ConfigError(p + "out_of_table", f"unknown {policy!r}; one of {OUT_OF_TABLE}")
         return cls(
@@ -40,10 +40,10 @@ class ScheduleConfig:
 
 
 def _axis(cfg, range_key, nodes_key, prefix):
-    lo, hi = C.vector(cfg, range_key, 2, prefix, lo=0.0)
+    lo, hi = config.vector(cfg, range_key, 2, prefix, lo=0.0)
     if not hi > lo:
         raise ConfigError(prefix + range_key, f"need [low, high] with high > low, got {[lo, hi]}")
-    n = C.get(cfg, nodes_key, prefix)
+    n = config.get(cfg, nodes_key, prefix)
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise ConfigError(prefix + nodes_key, f"expected an integer >= 2, got {n!r}")
     return tuple(float(v) for v in np.linspace(lo, hi, n))

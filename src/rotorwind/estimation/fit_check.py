@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from scipy import stats
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError
 
 _log = logging.getLogger(__name__)
@@ -66,18 +66,18 @@ class FitCheckConfig:
     @classmethod
     def from_config(cls, cfg, prefix: str = "fit_check.") -> FitCheckConfig:
         """From the `fit_check` block; ConfigError names a bad key."""
-        cfg = C.to_plain(cfg)
-        enabled = C.get(cfg, "enabled", prefix)
+        cfg = config.to_plain(cfg)
+        enabled = config.get(cfg, "enabled", prefix)
         if not isinstance(enabled, bool):
             raise ConfigError(prefix + "enabled", f"expected true or false, got {enabled!r}")
-        floors = C.get(cfg, "floor", prefix)
+        floors = config.get(cfg, "floor", prefix)
         return cls(
             enabled=enabled,
-            window_s=C.positive(cfg, "window_s", prefix),
-            start_s=C.number(cfg, "start_s", prefix, lo=0.0),
-            false_alarm=C.number(cfg, "false_alarm", prefix, lo=0.0, hi=1.0, strict_lo=True),
+            window_s=config.positive(cfg, "window_s", prefix),
+            start_s=config.number(cfg, "start_s", prefix, lo=0.0),
+            false_alarm=config.number(cfg, "false_alarm", prefix, lo=0.0, hi=1.0, strict_lo=True),
             floor=tuple(
-                C.number(floors, f"{g}_{u}", prefix + "floor.", lo=0.0)
+                config.number(floors, f"{g}_{u}", prefix + "floor.", lo=0.0)
                 for g, u in zip(GROUPS, ("mps2", "mps2", "radps2"), strict=True)
             ),
         )

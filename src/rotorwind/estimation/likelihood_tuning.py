@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError
 from .linear_gaussian import PseudoMeasurements, kalman_filter_sequential
 from .wind_process import MODELS, Prior, discretise, parameter_names
@@ -48,29 +48,31 @@ class TuningConfig:
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.tuning.") -> TuningConfig:
-        cfg = C.to_plain(cfg)
-        models = tuple(str(m) for m in C.get(cfg, "models", prefix))
+        cfg = config.to_plain(cfg)
+        models = tuple(str(m) for m in config.get(cfg, "models", prefix))
         for m in models:
             if m not in MODELS:
                 raise ConfigError(prefix + "models", f"unknown {m!r}; one of {MODELS}")
         if not models:
             raise ConfigError(prefix + "models", "need at least one model")
-        start = C.get(cfg, "start", prefix)
+        start = config.get(cfg, "start", prefix)
         starts = {}
         for m in models:
             names = parameter_names(m)
-            starts[m] = C.vector(start, m, len(names), prefix + "start.", lo=0.0, strict_lo=True)
-        points = int(C.number(cfg, "grid_points", prefix, lo=3))
+            starts[m] = config.vector(
+                start, m, len(names), prefix + "start.", lo=0.0, strict_lo=True
+            )
+        points = int(config.number(cfg, "grid_points", prefix, lo=3))
         if points % 2 == 0:
             raise ConfigError(prefix + "grid_points", f"must be odd, got {points}")
         return cls(
             models=models,
             start=starts,
-            block=int(C.number(cfg, "block_samples", prefix, lo=1)),
+            block=int(config.number(cfg, "block_samples", prefix, lo=1)),
             grid_points=points,
-            passes=int(C.number(cfg, "passes", prefix, lo=1)),
-            span_decades=C.positive(cfg, "span_decades", prefix),
-            shrink=C.number(cfg, "shrink", prefix, lo=0.05, hi=0.95),
+            passes=int(config.number(cfg, "passes", prefix, lo=1)),
+            span_decades=config.positive(cfg, "span_decades", prefix),
+            shrink=config.number(cfg, "shrink", prefix, lo=0.05, hi=0.95),
         )
 
 

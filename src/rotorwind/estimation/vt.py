@@ -37,7 +37,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError, RotorwindError
 from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
@@ -67,11 +67,11 @@ class VTConfig:
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
-        cfg = C.to_plain(cfg)
-        costate = str(C.get(cfg, "costate", prefix))
+        cfg = config.to_plain(cfg)
+        costate = str(config.get(cfg, "costate", prefix))
         if costate not in COSTATES:
             raise ConfigError(prefix + "costate", f"unknown form {costate!r}; one of {COSTATES}")
-        solver = str(C.get(cfg, "solver", prefix))
+        solver = str(config.get(cfg, "solver", prefix))
         if solver not in SOLVERS:
             raise ConfigError(prefix + "solver", f"unknown solver {solver!r}; one of {SOLVERS}")
         metric = str(cfg.get("metric", cls.metric))
@@ -79,21 +79,21 @@ class VTConfig:
             raise ConfigError(prefix + "metric", f"unknown metric {metric!r}; one of {METRICS}")
         return cls(
             metric=metric,
-            gauss_newton_gain=C.positive(cfg, "gauss_newton_gain", prefix)
+            gauss_newton_gain=config.positive(cfg, "gauss_newton_gain", prefix)
             if "gauss_newton_gain" in cfg
             else cls.gauss_newton_gain,
-            a_max=C.positive(cfg, "a_max_mps2", prefix),
-            accel_sigma=C.positive(cfg, "accel_sigma_mps2", prefix),
+            a_max=config.positive(cfg, "a_max_mps2", prefix),
+            accel_sigma=config.positive(cfg, "accel_sigma_mps2", prefix),
             costate=costate,
-            leak_time=C.positive(cfg, "leak_time_s", prefix),
-            algebraic_gain=C.positive(cfg, "algebraic_gain", prefix),
+            leak_time=config.positive(cfg, "leak_time_s", prefix),
+            algebraic_gain=config.positive(cfg, "algebraic_gain", prefix),
             solver=solver,
-            auto_batch=int(C.number(cfg, "auto_batch", prefix, lo=1))
+            auto_batch=int(config.number(cfg, "auto_batch", prefix, lo=1))
             if "auto_batch" in cfg
             else cls.auto_batch,
-            window=int(C.number(cfg, "window_samples", prefix, lo=1)),
-            tol=C.positive(cfg, "tol_mps", prefix),
-            use_true_state=bool(C.get(cfg, "use_true_state", prefix)),
+            window=int(config.number(cfg, "window_samples", prefix, lo=1)),
+            tol=config.positive(cfg, "tol_mps", prefix),
+            use_true_state=bool(config.get(cfg, "use_true_state", prefix)),
             missing_true_state=_missing_true_state(cfg, prefix),
         )
 

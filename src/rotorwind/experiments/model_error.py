@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from .. import config as C
+from .. import config
 from ..atomic import write_json, write_text
 from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
@@ -88,39 +88,39 @@ class BudgetSpec:
     @classmethod
     def from_config(cls, cfg: dict) -> BudgetSpec:
         """From conf/model_error.yaml (ConfigError names a bad key)."""
-        params = tuple(C.get(cfg, "parameters"))
+        params = tuple(config.get(cfg, "parameters"))
         for p in params:
             if p not in PARAMETERS:
                 raise ConfigError("parameters", f"unknown {p!r}; one of {tuple(PARAMETERS)}")
-        axes = tuple(C.get(cfg, "accel_axes"))
+        axes = tuple(config.get(cfg, "accel_axes"))
         for a in axes:
             if a not in AXES:
                 raise ConfigError("accel_axes", f"unknown axis {a!r}; one of {AXES}")
-        names = tuple(C.get(cfg, "estimators"))
+        names = tuple(config.get(cfg, "estimators"))
         for n in names:
             if n not in cfg.get("estimator_configs", {}):
                 raise ConfigError("estimators", f"{n!r} has no entry in estimator_configs")
-        duration = C.positive(cfg["case"], "duration_s", "case.")
-        raw = C.get(cfg, "window_s")
+        duration = config.positive(cfg["case"], "duration_s", "case.")
+        raw = config.get(cfg, "window_s")
         raw = [raw[0], duration if raw[1] is None else raw[1]] if isinstance(raw, list) else raw
-        window = C.vector({"window_s": raw}, "window_s", 2, lo=0.0, hi=duration)
+        window = config.vector({"window_s": raw}, "window_s", 2, lo=0.0, hi=duration)
         if window[1] <= window[0]:
             raise ConfigError("window_s", f"end must exceed start, got {list(window)}")
         return cls(
             parameters=params,
-            step_pct=C.number(cfg, "step_pct", lo=0.1, hi=20.0),
-            accel_bias=C.positive(cfg, "accel_bias_mps2"),
+            step_pct=config.number(cfg, "step_pct", lo=0.1, hi=20.0),
+            accel_bias=config.positive(cfg, "accel_bias_mps2"),
             accel_axes=axes,
-            linearity=bool(C.get(cfg, "linearity")),
+            linearity=bool(config.get(cfg, "linearity")),
             estimators=names,
             window=window,
-            target=C.positive(cfg, "target_bias_mps"),
+            target=config.positive(cfg, "target_bias_mps"),
         )
 
 
 def run_budget(cfg, out_dir: Path | None = None, progress: bool = True) -> dict:
     """Fly, estimate and tabulate; writes model_error.json / .md into out_dir when given."""
-    cfg = C.to_plain(cfg)
+    cfg = config.to_plain(cfg)
     spec = BudgetSpec.from_config(cfg)
     nominal = VehicleParams.from_config(cfg["vehicle"])
     design = SensorNoise.from_config(cfg["sensors"])  # the estimators' R

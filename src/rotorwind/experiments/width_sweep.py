@@ -23,7 +23,7 @@ from pathlib import Path
 import yaml
 from tqdm import tqdm
 
-from .. import config as C
+from .. import config
 from ..atomic import write_json, write_text
 from ..errors import ConfigError, RotorwindError
 from ..surrogate.data import NAMES
@@ -379,15 +379,15 @@ def figure(result: Mapping, path: Path) -> Path:
 def run(cfg, out_dir=None) -> dict:
     """Summarise `cfg.sweep_dir` (and `cfg.compare_dirs`) into out_dir (default
     `cfg.out_dir`, else the sweep directory): width_sweep.{json,md,png}."""
-    cfg = C.to_plain(cfg)
-    sweep_dir = C.get(cfg, "sweep_dir")
+    cfg = config.to_plain(cfg)
+    sweep_dir = config.get(cfg, "sweep_dir")
     if not isinstance(sweep_dir, str) or not sweep_dir:
         raise ConfigError("sweep_dir", f"expected a directory, got {sweep_dir!r}")
     compare = cfg.get("compare_dirs") or []
     if not isinstance(compare, list) or not all(isinstance(d, str) for d in compare):
         raise ConfigError("compare_dirs", f"expected a list of directories, got {compare!r}")
-    target = C.number(cfg, "target_pct", lo=0.0, strict_lo=True)
-    claim_w = C.get(cfg, "claim_min_width")
+    target = config.number(cfg, "target_pct", lo=0.0, strict_lo=True)
+    claim_w = config.get(cfg, "claim_min_width")
     if isinstance(claim_w, bool) or not isinstance(claim_w, int) or claim_w < 1:
         raise ConfigError("claim_min_width", f"expected a positive integer, got {claim_w!r}")
     if out_dir is None:

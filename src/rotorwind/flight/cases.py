@@ -11,7 +11,7 @@ import copy
 import logging
 from dataclasses import dataclass, field
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError
 
 _log = logging.getLogger(__name__)
@@ -57,10 +57,10 @@ def fit_to_duration(cfg: dict, duration=None, prefix: str = "case.") -> dict:
     case = copy.deepcopy(cfg)
     if duration is not None:
         case["duration_s"] = float(
-            C.check_number(prefix + "duration_s", duration, lo=0.0, strict_lo=True)
+            config.check_number(prefix + "duration_s", duration, lo=0.0, strict_lo=True)
         )
-    total = C.positive(case, "duration_s", prefix)
-    window = C.get(case, "window_s", prefix)
+    total = config.positive(case, "duration_s", prefix)
+    window = config.get(case, "window_s", prefix)
     if isinstance(window, list | tuple) and len(window) == 2 and window[1] is None:
         case["window_s"] = window = [window[0], total]
     notes = []
@@ -108,25 +108,25 @@ class Case:
     @classmethod
     def from_config(cls, cfg, prefix: str = "case.") -> Case:
         """From a case mapping; unknown keys refused, windows fitted to the duration."""
-        cfg = C.to_plain(cfg)
+        cfg = config.to_plain(cfg)
         check_keys(cfg, prefix)
         cfg = fit_to_duration(cfg, None, prefix)
-        duration = C.positive(cfg, "duration_s", prefix)
-        window = C.vector(cfg, "window_s", 2, prefix, lo=0.0, hi=duration)
+        duration = config.positive(cfg, "duration_s", prefix)
+        window = config.vector(cfg, "window_s", 2, prefix, lo=0.0, hi=duration)
         if window[1] <= window[0]:
             raise ConfigError(prefix + "window_s", f"end must exceed start, got {list(window)}")
         step = cfg.get("step_time_s")
         plan = cfg.get("plan")
         return cls(
-            name=str(C.get(cfg, "name", prefix)),
+            name=str(config.get(cfg, "name", prefix)),
             description=str(cfg.get("description", "")),
             duration=duration,
             speed=_initial_speed(cfg, plan, prefix),
-            altitude=C.number(cfg, "altitude_m", prefix, lo=0.0, hi=2000.0),
-            seed=int(C.number(cfg, "seed", prefix, lo=0)),
+            altitude=config.number(cfg, "altitude_m", prefix, lo=0.0, hi=2000.0),
+            seed=int(config.number(cfg, "seed", prefix, lo=0)),
             window=window,
             wind=dict(cfg.get("wind") or {}),
-            step_time=None if step is None else C.number(cfg, "step_time_s", prefix, lo=0.0),
+            step_time=None if step is None else config.number(cfg, "step_time_s", prefix, lo=0.0),
             plan=None if plan is None else list(plan),
         )
 
@@ -134,12 +134,12 @@ class Case:
 def _initial_speed(cfg: dict, plan, prefix: str) -> float:
     """speed_mps, or the first plan point's speed when a plan is given (they must agree)."""
     if plan is None or "speed_mps" in cfg:
-        speed = C.number(cfg, "speed_mps", prefix, lo=0.0, hi=45.0)
+        speed = config.number(cfg, "speed_mps", prefix, lo=0.0, hi=45.0)
     if plan is None:
         return speed
     if not isinstance(plan, list) or not plan or not isinstance(plan[0], dict):
         raise ConfigError(prefix + "plan", f"expected a non-empty list of points, got {plan!r}")
-    first = C.number(plan[0], "speed_mps", prefix + "plan[0].", lo=0.0, strict_lo=True)
+    first = config.number(plan[0], "speed_mps", prefix + "plan[0].", lo=0.0, strict_lo=True)
     if "speed_mps" in cfg and speed != first:
         raise ConfigError(
             prefix + "speed_mps", f"{speed} m/s differs from the plan's first point ({first} m/s)"

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
-from .. import config as C
+from .. import config
 from ..vehicle.dynamics import VehicleModel
 from ..vehicle.linear import linearise_fd
 from ..vehicle.trim import Trim
@@ -37,19 +37,19 @@ class LQRConfig:
 
     @classmethod
     def from_config(cls, cfg, speed_ref: float, prefix: str = "controller.") -> LQRConfig:
-        cfg = C.to_plain(cfg)
+        cfg = config.to_plain(cfg)
         qv = 1.0 / max(speed_ref, 1.0)  # paper: Q_v = Q_w = 1/V_REF
         q = (
-            C.number(cfg, "q_u", prefix, lo=0.0),
-            qv * C.number(cfg, "q_vw_times_vref", prefix, lo=0.0),
-            qv * C.number(cfg, "q_vw_times_vref", prefix, lo=0.0),
-            *C.vector(cfg, "q_angles_rates", 6, prefix, lo=0.0),
+            config.number(cfg, "q_u", prefix, lo=0.0),
+            qv * config.number(cfg, "q_vw_times_vref", prefix, lo=0.0),
+            qv * config.number(cfg, "q_vw_times_vref", prefix, lo=0.0),
+            *config.vector(cfg, "q_angles_rates", 6, prefix, lo=0.0),
         )
         return cls(
             q_diag=q,
-            r_diag=C.vector(cfg, "r_controls", 4, prefix, lo=0.0, strict_lo=True),
-            threshold=C.number(cfg, "reschedule_threshold", prefix, lo=0.0, strict_lo=True),
-            rate_ref_factor=C.positive(cfg, "rate_ref_factor", prefix),
+            r_diag=config.vector(cfg, "r_controls", 4, prefix, lo=0.0, strict_lo=True),
+            threshold=config.number(cfg, "reschedule_threshold", prefix, lo=0.0, strict_lo=True),
+            rate_ref_factor=config.positive(cfg, "rate_ref_factor", prefix),
         )
 
 

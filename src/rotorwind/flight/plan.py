@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import config as C
+from .. import config
 from ..constants import DEG
 from ..errors import ConfigError, TrimError
 from ..vehicle.dynamics import VehicleModel
@@ -69,9 +69,11 @@ class PlanLimits:
     @classmethod
     def from_config(cls, cfg, prefix: str = "sim.plan.") -> PlanLimits:
         """From the sim config's `plan` block; every key required (units in the YAML)."""
-        cfg = _block(C.to_plain(cfg), prefix.rstrip("."), LIMIT_KEYS)
+        cfg = _block(config.to_plain(cfg), prefix.rstrip("."), LIMIT_KEYS)
         pos = {
-            k: C.positive(cfg, k, prefix) for k in LIMIT_KEYS if k not in ("settle_s", "blend_s")
+            k: config.positive(cfg, k, prefix)
+            for k in LIMIT_KEYS
+            if k not in ("settle_s", "blend_s")
         }
         return cls(
             max_bank=pos["max_bank_deg"] * DEG,
@@ -82,10 +84,10 @@ class PlanLimits:
             node_speed=pos["node_speed_mps"],
             node_heading=pos["node_heading_deg"] * DEG,
             node_climb=pos["node_climb_mps"],
-            settle_s=C.number(cfg, "settle_s", prefix, lo=0.0),
+            settle_s=config.number(cfg, "settle_s", prefix, lo=0.0),
             goal_speed=pos["goal_speed_mps"],
             goal_heading=pos["goal_heading_deg"],
-            blend_s=C.number(cfg, "blend_s", prefix, lo=0.0),
+            blend_s=config.number(cfg, "blend_s", prefix, lo=0.0),
         )
 
 
@@ -108,10 +110,10 @@ def parse_plan(raw, prefix: str = "case.plan") -> tuple[PlanPoint, ...]:
         item = _block(item, name, POINT_KEYS)
         sub = name + "."
         point = PlanPoint(
-            t=C.number(item, "t_s", sub, lo=0.0),
-            speed=C.number(item, "speed_mps", sub, lo=0.0, strict_lo=True),
-            heading=C.number(item, "heading_deg", sub) * DEG,
-            climb=C.number(item, "climb_mps", sub),
+            t=config.number(item, "t_s", sub, lo=0.0),
+            speed=config.number(item, "speed_mps", sub, lo=0.0, strict_lo=True),
+            heading=config.number(item, "heading_deg", sub) * DEG,
+            climb=config.number(item, "climb_mps", sub),
         )
         if i == 0 and point.t != 0.0:
             raise ConfigError(sub + "t_s", f"the first point must be at t = 0, got {point.t}")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import config as C
+from .. import config
 from ..constants import DEG
 from ..errors import ConfigError, EnvelopeError
 from ..gcpause import without_gc
@@ -29,18 +29,21 @@ class SimConfig:
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "sim.") -> SimConfig:
-        cfg = C.to_plain(cfg)
-        dt = C.number(cfg, "dt_s", prefix, lo=0.0, hi=0.02, strict_lo=True)
-        rate = C.positive(cfg, "log_rate_hz", prefix)
+        cfg = config.to_plain(cfg)
+        dt = config.number(cfg, "dt_s", prefix, lo=0.0, hi=0.02, strict_lo=True)
+        rate = config.positive(cfg, "log_rate_hz", prefix)
         every = round(1.0 / (rate * dt))
         if every < 1 or abs(every * dt * rate - 1.0) > 1e-9:
             raise ConfigError(
                 prefix + "log_rate_hz",
                 f"1/(rate*dt) must be a whole number >= 1, got rate {rate} Hz with dt {dt} s",
             )
-        lo, hi = C.vector(cfg, "airspeed_range_mps", 2, prefix, lo=0.0)
+        lo, hi = config.vector(cfg, "airspeed_range_mps", 2, prefix, lo=0.0)
         return cls(
-            dt, every, C.number(cfg, "max_attitude_deg", prefix, lo=0.0, hi=90.0) * DEG, (lo, hi)
+            dt,
+            every,
+            config.number(cfg, "max_attitude_deg", prefix, lo=0.0, hi=90.0) * DEG,
+            (lo, hi),
         )
 
 

@@ -80,7 +80,7 @@ from typing import Any
 import numpy as np
 from scipy import linalg, signal
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError
 
 Vec3 = tuple[float, float, float]
@@ -556,10 +556,12 @@ def _build_turbulence(
                 raise ConfigError(
                     f"{prefix}{other}", "give either intensity_mps or sigma_mps + scale_m, not both"
                 )
-        sigma, scale = mil_low_altitude(C.number(cfg, "intensity_mps", prefix, lo=0.0), altitude_m)
+        sigma, scale = mil_low_altitude(
+            config.number(cfg, "intensity_mps", prefix, lo=0.0), altitude_m
+        )
         return DrydenTurbulence(tuple(sigma), tuple(scale), airspeed_mps)
-    sigma = C.vector(cfg, "sigma_mps", 3, prefix, lo=0.0)
-    scale = C.vector(cfg, "scale_m", 3, prefix, lo=0.0, strict_lo=True)
+    sigma = config.vector(cfg, "sigma_mps", 3, prefix, lo=0.0)
+    scale = config.vector(cfg, "scale_m", 3, prefix, lo=0.0, strict_lo=True)
     return DrydenTurbulence(sigma, scale, airspeed_mps)
 
 
@@ -576,15 +578,15 @@ def _build_gusts(cfg: Any, prefix: str, speed_at) -> list:
     out = []
     for name, item in _listed(cfg, prefix.rstrip(".")):
         item, sub = _block(item, name, _GUST_KEYS), name + "."
-        t0 = C.number(item, "t0_s", sub)
+        t0 = config.number(item, "t0_s", sub)
         speed = float(speed_at(t0))
         if not speed > 0.0:
             raise ConfigError(sub + "t0_s", f"the reference speed at t0 must be > 0, got {speed}")
         out.append(
             OneMinusCosineGust(
                 t0,
-                C.positive(item, "length_m", sub),
-                C.vector(item, "amplitude_mps", 3, sub),
+                config.positive(item, "length_m", sub),
+                config.vector(item, "amplitude_mps", 3, sub),
                 speed,
             )
         )
@@ -595,10 +597,10 @@ def _build_ramps(cfg: Any, prefix: str) -> list:
     out = []
     for name, item in _listed(cfg, prefix.rstrip(".")):
         item, sub = _block(item, name, _RAMP_KEYS), name + "."
-        t0, t1 = C.number(item, "t0_s", sub), C.number(item, "t1_s", sub)
+        t0, t1 = config.number(item, "t0_s", sub), config.number(item, "t1_s", sub)
         if not t1 > t0:
             raise ConfigError(sub + "t1_s", f"must exceed t0_s = {t0}, got {t1}")
-        out.append(RampWind(t0, t1, C.vector(item, "delta_mps", 3, sub)))
+        out.append(RampWind(t0, t1, config.vector(item, "delta_mps", 3, sub)))
     return out
 
 
@@ -606,11 +608,13 @@ def _build_shear(cfg: Any, prefix: str) -> ShearWind:
     cfg = _block(cfg, prefix.rstrip("."), _SHEAR_KEYS)
     if ("exponent" in cfg) == ("gradient_per_s" in cfg):
         raise ConfigError(prefix + "exponent", "give exactly one of exponent, gradient_per_s")
-    h_ref = C.positive(cfg, "ref_altitude_m", prefix)
-    ref = C.vector(cfg, "ref_mps", 3, prefix)
+    h_ref = config.positive(cfg, "ref_altitude_m", prefix)
+    ref = config.vector(cfg, "ref_mps", 3, prefix)
     if "exponent" in cfg:
-        return ShearWind(h_ref, ref, exponent=C.number(cfg, "exponent", prefix, lo=0.0, hi=1.0))
-    return ShearWind(h_ref, ref, gradient=C.vector(cfg, "gradient_per_s", 3, prefix))
+        return ShearWind(
+            h_ref, ref, exponent=config.number(cfg, "exponent", prefix, lo=0.0, hi=1.0)
+        )
+    return ShearWind(h_ref, ref, gradient=config.vector(cfg, "gradient_per_s", 3, prefix))
 
 
 def build_wind(
@@ -628,22 +632,26 @@ def build_wind(
     Parts are in the fixed order steady, step, sinusoid, turbulence, gusts, ramps; the shear is
     kept apart. A DictConfig is accepted.
     """
-    cfg = C.to_plain(cfg)
+    cfg = config.to_plain(cfg)
     if cfg is None:
         return CompositeWind(())
     cfg = _block(cfg, prefix.rstrip("."), _WIND_KEYS)
     parts: list = []
     if "mean_mps" in cfg:
-        parts.append(SteadyWind(C.vector(cfg, "mean_mps", 3, prefix)))
+        parts.append(SteadyWind(config.vector(cfg, "mean_mps", 3, prefix)))
     if "step" in cfg:
         sub = prefix + "step."
         step = _block(cfg["step"], sub.rstrip("."), _STEP_KEYS)
-        parts.append(StepWind(C.number(step, "t0_s", sub), C.vector(step, "delta_mps", 3, sub)))
+        parts.append(
+            StepWind(config.number(step, "t0_s", sub), config.vector(step, "delta_mps", 3, sub))
+        )
     if "sinusoid" in cfg:
         sub = prefix + "sinusoid."
         sin = _block(cfg["sinusoid"], sub.rstrip("."), _SINUSOID_KEYS)
         parts.append(
-            SinusoidWind(C.positive(sin, "period_s", sub), C.vector(sin, "amplitude_mps", 3, sub))
+            SinusoidWind(
+                config.positive(sin, "period_s", sub), config.vector(sin, "amplitude_mps", 3, sub)
+            )
         )
     if "turbulence" in cfg:
         parts.append(

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .. import config as C
+from .. import config
 from ..constants import DEG
 from ..errors import ConfigError
 from ..vehicle.coefficients import (
@@ -65,16 +65,16 @@ class NearOp:
 
     @classmethod
     def from_config(cls, cfg: Mapping, prefix: str) -> NearOp:
-        k = C.vector(cfg, "k", 2, prefix, lo=0.0)
+        k = config.vector(cfg, "k", 2, prefix, lo=0.0)
         if not k[0] < k[1]:
             raise ConfigError(f"{prefix}k", f"expected lo < hi, got {list(k)}")
         return cls(
-            alpha_halfwidth=C.number(
+            alpha_halfwidth=config.number(
                 cfg, "alpha_halfwidth_deg", prefix, lo=0.0, hi=90.0, strict_lo=True
             )
             * DEG,
             k=k,
-            gamma_halfwidth=C.number(cfg, "gamma_halfwidth", prefix, lo=0.0, strict_lo=True),
+            gamma_halfwidth=config.number(cfg, "gamma_halfwidth", prefix, lo=0.0, strict_lo=True),
         )
 
 
@@ -97,19 +97,19 @@ class DataSpec:
 
     @classmethod
     def from_config(cls, cfg: Mapping, prefix: str = "data.") -> DataSpec:
-        cfg = C.to_plain(cfg)
+        cfg = config.to_plain(cfg)
         if not isinstance(cfg, Mapping):
             raise ConfigError(prefix.rstrip("."), f"expected a mapping, got {cfg!r}")
-        box_cfg = C.get(cfg, "box", prefix)
+        box_cfg = config.get(cfg, "box", prefix)
         bp = f"{prefix}box."
         box = {
             "alpha": _interval(box_cfg, "alpha_deg", bp, -90.0, 90.0, DEG),
             "k": _interval(box_cfg, "k", bp, 0.0, None, 1.0),
             "gamma": _interval(box_cfg, "gamma", bp, -1.0, 1.0, 1.0),
         }
-        ref = C.get(cfg, "reference", prefix)
+        ref = config.get(cfg, "reference", prefix)
         rp = f"{prefix}reference."
-        check = C.get(cfg, "convergence_check", prefix)
+        check = config.get(cfg, "convergence_check", prefix)
         if not isinstance(check, bool):
             raise ConfigError(f"{prefix}convergence_check", f"expected true/false, got {check!r}")
         return cls(
@@ -119,14 +119,14 @@ class DataSpec:
             n_test=_int(cfg, "n_test", prefix, 1),
             grid_points=_int(cfg, "grid_points", prefix, 2),
             box=box,
-            ref_speed=C.positive(ref, "speed_mps", rp),
-            ref_altitude=C.number(ref, "altitude_m", rp, lo=0.0),
-            derivative_step=C.number(
+            ref_speed=config.positive(ref, "speed_mps", rp),
+            ref_altitude=config.number(ref, "altitude_m", rp, lo=0.0),
+            derivative_step=config.number(
                 cfg, "derivative_step", prefix, lo=0.0, hi=1e-2, strict_lo=True
             ),
-            zero_tol=C.number(cfg, "zero_tol", prefix, lo=0.0),
+            zero_tol=config.number(cfg, "zero_tol", prefix, lo=0.0),
             convergence_check=check,
-            near_op=NearOp.from_config(C.get(cfg, "near_op", prefix), f"{prefix}near_op."),
+            near_op=NearOp.from_config(config.get(cfg, "near_op", prefix), f"{prefix}near_op."),
         )
 
     def group_box(self, group: str) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -134,14 +134,14 @@ class DataSpec:
 
 
 def _int(cfg, key, prefix, lo):
-    v = C.get(cfg, key, prefix)
+    v = config.get(cfg, key, prefix)
     if isinstance(v, bool) or not isinstance(v, int) or v < lo:
         raise ConfigError(f"{prefix}{key}", f"expected an integer >= {lo}, got {v!r}")
     return v
 
 
 def _interval(cfg, key, prefix, lo, hi, scale):
-    a, b = C.vector(cfg, key, 2, prefix, lo=lo, hi=hi)
+    a, b = config.vector(cfg, key, 2, prefix, lo=lo, hi=hi)
     if not a < b:
         raise ConfigError(f"{prefix}{key}", f"expected lo < hi, got {[a, b]}")
     return (a * scale, b * scale)

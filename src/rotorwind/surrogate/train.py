@@ -15,7 +15,7 @@ from pathlib import Path
 
 import torch
 
-from .. import config as C
+from .. import config
 from ..errors import CheckpointError, ConfigError
 from ..paths import CHECKPOINT_DIR
 from ..vehicle.params import VehicleParams
@@ -26,7 +26,7 @@ from .verify import coefficient_errors, json_safe, near_op_mask
 
 
 def _int(cfg, key, prefix, lo, allow_none=False):
-    v = C.get(cfg, key, prefix)
+    v = config.get(cfg, key, prefix)
     if v is None and allow_none:
         return None
     if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -35,7 +35,7 @@ def _int(cfg, key, prefix, lo, allow_none=False):
 
 
 def _bool(cfg, key, prefix=""):
-    v = C.get(cfg, key, prefix)
+    v = config.get(cfg, key, prefix)
     if not isinstance(v, bool):
         raise ConfigError(f"{prefix}{key}", f"expected true/false, got {v!r}")
     return v
@@ -59,7 +59,7 @@ def _partial(node, name):
 
 
 def parse_model(cfg) -> dict:
-    hidden = C.get(cfg, "hidden", "model.")
+    hidden = config.get(cfg, "hidden", "model.")
     if (
         not isinstance(hidden, list | tuple)
         or not hidden
@@ -72,7 +72,7 @@ def parse_model(cfg) -> dict:
 def parse_phases(cfg) -> tuple[list[Phase], int]:
     """optimizer group -> (phases, chunk_size)."""
     chunk = _int(cfg, "chunk_size", "optimizer.", 1)
-    phases_cfg = C.get(cfg, "phases", "optimizer.")
+    phases_cfg = config.get(cfg, "phases", "optimizer.")
     if not isinstance(phases_cfg, Mapping) or not phases_cfg:
         raise ConfigError("optimizer.phases", f"expected a non-empty mapping, got {phases_cfg!r}")
     phases = []
@@ -82,8 +82,8 @@ def parse_phases(cfg) -> tuple[list[Phase], int]:
             raise ConfigError(pre.rstrip("."), f"expected a mapping, got {ph!r}")
         epochs = _int(ph, "epochs", pre, 0)
         bs = _int(ph, "batch_size", pre, 1, allow_none=True)
-        power = C.number(ph, "loss_power", pre, lo=1.0)
-        make_opt = _partial(C.get(ph, "optimizer", pre), f"{pre}optimizer")
+        power = config.number(ph, "loss_power", pre, lo=1.0)
+        make_opt = _partial(config.get(ph, "optimizer", pre), f"{pre}optimizer")
         sched = ph.get("scheduler")
         make_sched = None if sched is None else _partial(sched, f"{pre}scheduler")
         phases.append(Phase(str(name), epochs, power, bs, make_opt, make_sched))
@@ -104,17 +104,17 @@ def _check_trainer(cfg):
 
 
 def _check_callbacks(cfg, val_every):
-    cb = C.get(cfg, "callbacks")
+    cb = config.get(cfg, "callbacks")
     if not isinstance(cb, Mapping):
         raise ConfigError("callbacks", f"expected a mapping, got {cb!r}")
-    ck = C.get(cb, "checkpoint", "callbacks.")
+    ck = config.get(cb, "checkpoint", "callbacks.")
     every = _int(ck, "every_n_epochs", "callbacks.checkpoint.", 1)
     if every % val_every:
         raise ConfigError(
             "callbacks.checkpoint.every_n_epochs",
             f"must be a multiple of trainer.check_val_every_n_epoch ({val_every}), got {every}",
         )
-    es = C.get(cb, "early_stopping", "callbacks.")
+    es = config.get(cb, "early_stopping", "callbacks.")
     if es is not None:
         _int(es, "patience", "callbacks.early_stopping.", 1)
     return cb
@@ -199,19 +199,19 @@ def train(cfg) -> dict:
     held-out max errors per coefficient, whether all met the target, the export path.
     """
     t_start, cpu_start = time.perf_counter(), time.process_time()
-    cfg = C.to_plain(cfg)
+    cfg = config.to_plain(cfg)
     # ---- validate everything first ---------------------------------------------------------
-    P = VehicleParams.from_config(C.get(cfg, "vehicle"))
-    spec = DataSpec.from_config(C.get(cfg, "data"))
-    model_cfg = parse_model(C.get(cfg, "model"))
-    phases, chunk = parse_phases(C.get(cfg, "optimizer"))
-    trainer_cfg = C.get(cfg, "trainer")
+    P = VehicleParams.from_config(config.get(cfg, "vehicle"))
+    spec = DataSpec.from_config(config.get(cfg, "data"))
+    model_cfg = parse_model(config.get(cfg, "model"))
+    phases, chunk = parse_phases(config.get(cfg, "optimizer"))
+    trainer_cfg = config.get(cfg, "trainer")
     _check_trainer(trainer_cfg)
     val_every = trainer_cfg["check_val_every_n_epoch"]
     cb_cfg = _check_callbacks(cfg, val_every)
     seed = _int(cfg, "seed", "", 0)
     threads = _int(cfg, "threads", "", 1)
-    target = C.number(cfg, "target_pct", lo=0.0, strict_lo=True)
+    target = config.number(cfg, "target_pct", lo=0.0, strict_lo=True)
     stop_after = _int(cfg, "stop_after_epochs", "", 1, allow_none=True)
     fig_every = _int(cfg, "figure_every_n_epochs", "", 0)
     do_export = _bool(cfg, "export")

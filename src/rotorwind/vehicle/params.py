@@ -9,7 +9,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
-from .. import config as C
+from .. import config
 from ..constants import DEG
 
 
@@ -81,40 +81,40 @@ class VehicleParams:
 
     @classmethod
     def from_config(cls, cfg: Mapping, prefix: str = "vehicle.") -> VehicleParams:
-        cfg = C.to_plain(cfg)
-        r = C.get(cfg, "rotor", prefix)
-        s = C.get(cfg, "shroud", prefix)
+        cfg = config.to_plain(cfg)
+        r = config.get(cfg, "rotor", prefix)
+        s = config.get(cfg, "shroud", prefix)
         rp, sp = prefix + "rotor.", prefix + "shroud."
-        radius = C.positive(r, "radius_m", rp)
+        radius = config.positive(r, "radius_m", rp)
         rotor = RotorParams(
             radius=radius,
-            omega=C.positive(r, "omega_radps", rp),
-            blades=int(C.number(r, "blades", rp, lo=1)),
-            chord=C.positive(r, "chord_m", rp),
-            lift_slope=C.positive(r, "lift_slope_per_rad", rp),
-            profile_drag=C.number(r, "profile_drag", rp, lo=0.0),
-            twist=C.number(r, "twist_deg", rp, lo=-45, hi=45) * DEG,
-            x0=C.number(r, "root_cutout_m", rp, lo=0.0, hi=0.9 * radius) / radius,
-            hub_z_upper=C.number(r, "hub_z_upper_m", rp),
-            hub_z_lower=C.number(r, "hub_z_lower_m", rp),
-            vrs_min_inflow=C.positive(r, "vrs_min_inflow", rp),
-            newton_iterations=int(C.number(r, "newton_iterations", rp, lo=1, hi=100)),
+            omega=config.positive(r, "omega_radps", rp),
+            blades=int(config.number(r, "blades", rp, lo=1)),
+            chord=config.positive(r, "chord_m", rp),
+            lift_slope=config.positive(r, "lift_slope_per_rad", rp),
+            profile_drag=config.number(r, "profile_drag", rp, lo=0.0),
+            twist=config.number(r, "twist_deg", rp, lo=-45, hi=45) * DEG,
+            x0=config.number(r, "root_cutout_m", rp, lo=0.0, hi=0.9 * radius) / radius,
+            hub_z_upper=config.number(r, "hub_z_upper_m", rp),
+            hub_z_lower=config.number(r, "hub_z_lower_m", rp),
+            vrs_min_inflow=config.positive(r, "vrs_min_inflow", rp),
+            newton_iterations=int(config.number(r, "newton_iterations", rp, lo=1, hi=100)),
         )
         shroud = ShroudParams(
-            k_chi=C.number(s, "k_chi", sp, lo=0.0),
-            f_x=C.number(s, "f_x_m2", sp, lo=0.0),
-            f_z=C.number(s, "f_z_m2", sp, lo=0.0),
-            h_m=C.number(s, "h_m_m", sp),
-            K_M=C.number(s, "K_M", sp),
-            Cl_p=C.number(s, "Cl_p", sp, hi=0.0),
-            Cm_q=C.number(s, "Cm_q", sp, hi=0.0),
-            Cn_r=C.number(s, "Cn_r", sp, hi=0.0),
+            k_chi=config.number(s, "k_chi", sp, lo=0.0),
+            f_x=config.number(s, "f_x_m2", sp, lo=0.0),
+            f_z=config.number(s, "f_z_m2", sp, lo=0.0),
+            h_m=config.number(s, "h_m_m", sp),
+            K_M=config.number(s, "K_M", sp),
+            Cl_p=config.number(s, "Cl_p", sp, hi=0.0),
+            Cm_q=config.number(s, "Cm_q", sp, hi=0.0),
+            Cn_r=config.number(s, "Cn_r", sp, hi=0.0),
         )
         return cls(
-            mass=C.positive(cfg, "mass_kg", prefix),
-            inertia=C.vector(cfg, "inertia_kgm2", 3, prefix, lo=0.0, strict_lo=True),
-            rho=C.positive(cfg, "air_density_kgm3", prefix),
-            diameter=C.positive(cfg, "shroud_diameter_m", prefix),
+            mass=config.positive(cfg, "mass_kg", prefix),
+            inertia=config.vector(cfg, "inertia_kgm2", 3, prefix, lo=0.0, strict_lo=True),
+            rho=config.positive(cfg, "air_density_kgm3", prefix),
+            diameter=config.positive(cfg, "shroud_diameter_m", prefix),
             rotor=rotor,
             shroud=shroud,
         )
