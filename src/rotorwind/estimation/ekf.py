@@ -95,6 +95,8 @@ class EKFConfig:
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> EKFConfig:
+        """Validated EKFConfig from the estimator block (sigmas in SI units: m, rad, m/s, rad/s;
+        times in s); ConfigError names a bad key."""
         cfg = config.to_plain(cfg)
         wm = str(config.get(cfg, "wind_model", prefix))
         if wm not in WIND_MODELS:
@@ -189,6 +191,8 @@ class KalmanBucyFilter:
 
     @without_gc
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
+        """Wind estimates [m/s, NED] of a batch of flights (Eq. 35, RK4 at the log rate), one
+        WindEstimate per flight."""
         start = time.perf_counter()
         env = envelope_counter(self.model)
         self.set_sample_time(b.dt)

@@ -53,6 +53,8 @@ class AccelFilterConfig:
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> AccelFilterConfig:
+        """Validated AccelFilterConfig from the estimator block (SI units); ConfigError names a bad
+        key."""
         cfg = config.to_plain(cfg)
         wm = str(config.get(cfg, "wind_model", prefix))
         if wm not in (*MODELS, "auto"):
@@ -206,6 +208,8 @@ class AccelKalmanFilter:
 
     @without_gc
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
+        """Wind estimates [m/s, NED] of a batch of flights from the accelerometer filter, one
+        WindEstimate per flight."""
         start = time.perf_counter()
         env = envelope_counter(self.model)
         x = hold_last(b.state, b.valid).numpy()

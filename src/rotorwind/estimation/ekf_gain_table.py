@@ -24,6 +24,8 @@ class ScheduleConfig:
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> ScheduleConfig:
+        """Validated gain-table grid (airspeed nodes [m/s], altitude nodes [m]) from the `schedule`
+        block; ConfigError names a bad key."""
         cfg = config.to_plain(cfg)
         sched = config.get(cfg, "schedule", prefix)
         p = prefix + "schedule."

@@ -197,6 +197,8 @@ class ScheduledKalmanFilter(KalmanBucyFilter):
     # -- filter --------------------------------------------------------------------------------
     @without_gc
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
+        """Wind estimates [m/s, NED] of a batch of flights with the gain looked up in the (V, h)
+        table, one WindEstimate per flight."""
         t_table = time.perf_counter()
         cached = dt_cached = b.dt in self._tables
         if not cached:

@@ -33,6 +33,8 @@ def coefficient_set(kind: str, params: VehicleParams, checkpoints=None):
 
 
 def build_estimator(est_cfg, params: VehicleParams, sensors: SensorNoise, coefs):
+    """The estimator named by est_cfg['name'] (vt, ekf, ekf_scheduled, ekf_accel, smoother) on the
+    vehicle's network model f_NN."""
     est_cfg = to_plain(est_cfg)
     name = str(get(est_cfg, "name", "estimator."))
     model = network_model(params, coefs)

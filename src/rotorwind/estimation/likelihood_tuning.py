@@ -48,6 +48,8 @@ class TuningConfig:
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.tuning.") -> TuningConfig:
+        """Validated TuningConfig from the `tuning` block (spans in log10 decades); ConfigError
+        names a bad key."""
         cfg = config.to_plain(cfg)
         models = tuple(str(m) for m in config.get(cfg, "models", prefix))
         for m in models:

@@ -67,6 +67,8 @@ class VTConfig:
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
+        """Validated VTConfig from the estimator block (a_MAX [m/s^2], times [s]); ConfigError names
+        a bad key."""
         cfg = config.to_plain(cfg)
         costate = str(config.get(cfg, "costate", prefix))
         if costate not in COSTATES:
@@ -355,6 +357,8 @@ class VariationalEstimator:
     # -- public ----------------------------------------------------------------------------------
     @without_gc
     def estimate_batch(self, b: Batch) -> list[WindEstimate]:
+        """Wind estimates [m/s, NED] of a batch of flights by the variational technique, one
+        WindEstimate per flight."""
         start = time.perf_counter()
         env = envelope_counter(self.model)
         x, u, z = (hold_last(v, b.valid) for v in (b.state, b.controls, b.meas))

@@ -37,6 +37,8 @@ from .report import write_report
 def case_config(name: str, seed, duration) -> dict:
     # Hydra's search path of the running app: a user's DIR/case/NAME.yaml with
     # hydra.searchpath=[file://DIR] is found as the shipped cases are
+    """The case's config (conf/case/NAME.yaml or a user's) with seed and duration [s] overridden
+    where given."""
     case = load_group_option("case", name, "cases")
     if seed is not None:
         case["seed"] = int(seed)
@@ -63,6 +65,8 @@ def estimator_config(cfg: dict, name: str, case: dict, variant: dict) -> dict:
 
 
 def score_case(case: dict, log, estimates: dict, final_s: float = 5.0) -> dict:
+    """Scores of each estimate against the true wind over the case's window: rmse, max and mean
+    errors [m/s], final-window errors over final_s [s]."""
     t = log.t
     mask = window_mask(t, case["window_s"])
     truth = log.wind_true
@@ -137,6 +141,8 @@ class _Runs:
 
 
 def run_variant(cfg: dict, variant: dict, names, runs: _Runs, bar, out_dir: Path) -> dict:
+    """Every case of one sensor variant: fly, estimate, score (errors [m/s], wall times [s]) and
+    draw; returns the variant's results."""
     sensors_cfg = {**cfg["sensors"], **(variant.get("sensors") or {})}
     sensors = SensorNoise.from_config(sensors_cfg)
     est_names = list(variant.get("estimators") or cfg["estimators"])
@@ -161,6 +167,8 @@ def run_variant(cfg: dict, variant: dict, names, runs: _Runs, bar, out_dir: Path
 
 
 def case_figure(name, case, log, estimates, variant, out_dir: Path):
+    """Figure of one case: true and estimated wind [m/s] against time [s] (with airspeed for case
+    2), saved into out_dir."""
     extra = ()
     if name == "case2":
         speed = np.linalg.norm(log.state_true[:, :3], axis=1)
@@ -183,6 +191,8 @@ def case_figure(name, case, log, estimates, variant, out_dir: Path):
 
 
 def evaluate(cfg, out_dir: Path) -> dict:
+    """The paper's cases end to end for every sensor variant: results JSON, tables and figures into
+    out_dir (errors in m/s, times in s)."""
     cfg = to_plain(cfg)
     out_dir = Path(out_dir)
     names = list(cfg.get("cases") or [])

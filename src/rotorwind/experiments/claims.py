@@ -66,6 +66,8 @@ def converged(case: str, entry: dict, paper: dict) -> bool | None:
 
 
 def amax_rows(runs) -> list[dict]:
+    """One row per a_MAX value [m/s^2] of a sweep: case-1 settling [s] and overshoot [m/s], case-3
+    errors [m/s]."""
     rows = []
     for value, res in runs:
         c1, c3 = res["cases"].get("case1"), res["cases"].get("case3")
@@ -86,6 +88,8 @@ def amax_rows(runs) -> list[dict]:
 
 
 def refresh_rows(runs) -> list[dict]:
+    """One row per refresh threshold of a sweep: refreshes, EKF wall time [s] and rmse [m/s] of
+    cases 3 and 4."""
     rows = []
     for value, res in runs:
         row = {"refresh_threshold": value}
@@ -119,6 +123,7 @@ def _vec(v, nd=3):
 
 
 def amax_table(rows) -> str:
+    """Markdown table of `amax_rows` (a_MAX [m/s^2], times [s], errors [m/s])."""
     lines = [
         "| a_MAX [m/s^2] | case-1 settling [s] | case-1 overshoot [m/s] | "
         "case-3 max \\|mean err\\| [m/s] | case-3 sigma est (u, v, w) [m/s] | "
@@ -147,6 +152,7 @@ def _yes_no(value) -> str:
 
 
 def refresh_table(rows) -> str:
+    """Markdown table of `refresh_rows` (threshold [%], wall time [s], rmse [m/s])."""
     cases = [c for c in ("case3", "case4") if rows and c in rows[0]]
     head = "| threshold [%] |" + "".join(
         f" {c} refreshes | {c} EKF wall [s] | {c} rmse (u, v, w) [m/s] | "
@@ -173,6 +179,8 @@ def refresh_table(rows) -> str:
 
 
 def amax_figure(rows, path):
+    """Figure of the a_MAX sweep (settling [s], overshoot and errors [m/s] against a_MAX [m/s^2])
+    saved to path."""
     a = [r["a_max_mps2"] for r in rows]
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))
     ax[0].semilogx(a, [r["case1_settle_s"] or np.nan for r in rows], "o-")
@@ -196,6 +204,8 @@ def amax_figure(rows, path):
 
 
 def refresh_figure(rows, path):
+    """Figure of the refresh sweep (refreshes, wall time [s], rmse [m/s] against threshold [%])
+    saved to path."""
     thr = [100 * r["refresh_threshold"] for r in rows]
     fig, ax = plt.subplots(1, 3, figsize=(14, 4))
     for name in ("case3", "case4"):
@@ -215,6 +225,8 @@ def refresh_figure(rows, path):
 
 
 def run(cfg, out_dir: Path) -> list[dict]:
+    """Summarise the sweep folder of claim cfg['claim'] (amax | refresh) into out_dir: JSON,
+    markdown table, figure; returns the rows."""
     claim = str(cfg["claim"])
     if claim not in CLAIMS:
         raise ConfigError("claim", f"unknown claim {claim!r}; one of {list(CLAIMS)}")

@@ -29,6 +29,8 @@ def with_gap(log: FlightLog, gap) -> FlightLog:
 
 
 def dropout_study(cfg, out_dir: Path) -> dict:
+    """Case 3 with every measurement lost for a window [s], with and without the dropout: wind
+    errors [m/s] and figure into out_dir."""
     cfg = to_plain(cfg)
     params = VehicleParams.from_config(cfg["vehicle"])
     sensors = SensorNoise.from_config(cfg["sensors"])

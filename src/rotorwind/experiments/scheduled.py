@@ -98,6 +98,8 @@ def _warm_up(ekf_cfg, params, sensors, coefs):
 
 
 def compare(cfg, out_dir: Path) -> dict:
+    """Refreshed against scheduled EKF on the configured cases and sensor variants: errors [m/s],
+    wall times [s], figures into out_dir."""
     cfg = to_plain(cfg)
     out_dir = Path(out_dir)
     st = _settings(cfg)
@@ -197,6 +199,7 @@ def _vec(v, fmt="{:.3f}"):
 
 
 def markdown(out: dict) -> str:
+    """Markdown tables of a `compare` result (errors [m/s], convergence and wall times [s])."""
     tol = out["settings"]["converged_tol_mps"]
     fw = out["settings"]["final_window_s"]
     lines = [

@@ -27,6 +27,8 @@ ZERO_NOISE = {
 
 
 def compare_forms(cfg, out_dir: Path) -> dict:
+    """The VT co-state forms on the case-1 step: step-response settling [s] and overshoot [m/s] of
+    each, JSON and figure into out_dir."""
     cfg = to_plain(cfg)
     params = VehicleParams.from_config(cfg["vehicle"])
     design = SensorNoise.from_config(cfg["sensors"])

@@ -91,6 +91,7 @@ def budget_of(summary: Mapping) -> dict:
 
 
 def budget_label(budget: Mapping) -> str:
+    """Short text of a training budget: epochs (and batch size) per optimiser phase."""
     phases = ", ".join(
         f"{name} {p['epochs']}" + (f" (batch {p['batch_size']})" if p["batch_size"] else "")
         for name, p in budget["phases"].items()
@@ -100,6 +101,8 @@ def budget_label(budget: Mapping) -> str:
 
 
 def load_job(job_dir: Path) -> dict:
+    """One training job's result: hidden widths and max held-out error per coefficient [% of max
+    |value|]."""
     summary = json.loads((job_dir / SUMMARY).read_text())
     hidden, width = job_width(job_dir)
     coeffs = summary.get("coefficients") or {}
@@ -250,6 +253,8 @@ def _fmt(x: float) -> str:
 
 
 def markdown(result: Mapping) -> str:
+    """Markdown table of a width-sweep result: max held-out error [% of max |value|] per width
+    against the target."""
     t = result["target_pct"]
     lines = [
         f"# Hidden-width sweep: max held-out error [% of max |value|], target < {t:g} %",

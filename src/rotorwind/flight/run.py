@@ -61,6 +61,7 @@ class Setup:
 
 
 def versions() -> dict:
+    """Versions of rotorwind, Python and the numerical libraries, for the run records."""
     return {
         "rotorwind": __version__,
         "python": platform.python_version(),
@@ -115,6 +116,9 @@ def left_limit_correction(wind, n_steps: int, dt: float) -> np.ndarray:
 
 @dataclass
 class Flight:
+    """One simulated flight: its log (SI units, NED), trim, stability augmentation, simulator result
+    and flown plan."""
+
     log: FlightLog
     trim: Trim
     sas: StabilityAugmentation

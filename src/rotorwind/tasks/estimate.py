@@ -48,6 +48,8 @@ def scores(t, est, truth, start: float) -> dict:
 
 
 def run(cfg, out_dir: Path) -> dict:
+    """Estimate the wind [m/s, NED] of one logged flight (cfg['log']) and write estimate.npz and the
+    scores [m/s] into out_dir."""
     cfg = to_plain(cfg)
     params = VehicleParams.from_config(cfg["vehicle"])
     sensors = SensorNoise.from_config(cfg["sensors"])

@@ -16,6 +16,8 @@ from ..vehicle.trim import trim_level
 
 
 def trim_rows(cfg) -> list[dict]:
+    """Level trims over the configured airspeeds [m/s]: attitude and controls [deg], inflow [m/s],
+    power [kW], eigenvalues [1/s]."""
     cfg = to_plain(cfg)
     P = VehicleParams.from_config(cfg["vehicle"])
     model = VehicleModel(P, AnalyticLoads(P))
@@ -44,6 +46,7 @@ def trim_rows(cfg) -> list[dict]:
 
 
 def markdown(rows) -> str:
+    """Markdown table of `trim_rows` (V [m/s], angles [deg], power [kW], max Re(eig) [1/s])."""
     head = (
         "| V [m/s] | theta [deg] | dC [deg] | dB [deg] | v_R [m/s] | k | gamma | power [kW] "
         "| trim residual | max Re(eig) open | max Re(eig) LQR |\n|" + "---|" * 11 + "\n"
@@ -59,6 +62,7 @@ def markdown(rows) -> str:
 
 
 def run(cfg, out_dir: Path) -> list[dict]:
+    """Write the trim table (trim_table.json, trim_table.md) into out_dir and return its rows."""
     rows = trim_rows(cfg)
     write_json(Path(out_dir) / "trim_table.json", rows)
     write_text(Path(out_dir) / "trim_table.md", markdown(rows))

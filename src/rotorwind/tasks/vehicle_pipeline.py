@@ -80,6 +80,8 @@ class Stages:
         self.commands: list[str] = []
 
     def run(self, stage: str, script: str, args: list[str]) -> None:
+        """Run scripts/<script>.py with the inherited overrides and args as one pipeline stage;
+        RotorwindError if it fails."""
         cmd = [sys.executable, str(self.scripts_dir / f"{script}.py"), *self.inherited, *args]
         self.commands.append(shlex.join(cmd))
         log.info("%s: %s", stage, shlex.join(cmd))
