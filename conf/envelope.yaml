@@ -16,7 +16,7 @@ variants:                 # realistic (primary) and noise-free, as in conf/evalu
   - name: noise_free
     sensors: {accel_sigma_mps2: 0.0, velocity_sigma_mps: 0.0, angle_sigma_rad: 0.0, rate_sigma_radps: 0.0, position_xy_sigma_m: 0.0, position_z_sigma_m: 0.0}
     estimator_overrides:
-      ekf: {initial_state: measurement}
+      ekf: {initial_state: measurement, wind_process_sigma: 8.56, state_process_sigma: [0.001, 0.001, 0.001, 1.0e-4, 1.0e-4, 1.0e-4, 0.0671, 0.0671, 0.0671, 0.01, 0.01, 0.01]}  # tuned without noise (docs/tuning.md, study ekf_noise_free)
 
 level:                    # level flight north in the case-3 wind (mean (1, 1, -1) m/s, sigma 0.2, L 100 m)
   base: case3             # wind, window and altitude from conf/case/case3.yaml
