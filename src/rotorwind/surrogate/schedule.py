@@ -41,7 +41,7 @@ import numpy as np
 import torch
 from scipy.interpolate import CubicSpline
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError
 from ..vehicle.coefficients import rotor_coefficients, rotor_derivatives
 from ..vehicle.dynamics import AnalyticLoads, VehicleModel
@@ -66,14 +66,14 @@ class ScheduleSpec:
 
     @classmethod
     def from_config(cls, cfg: Mapping, prefix: str = "schedule.") -> ScheduleSpec:
-        cfg = C.to_plain(cfg)
+        cfg = config.to_plain(cfg)
         if not isinstance(cfg, Mapping):
             raise ConfigError(prefix.rstrip("."), f"expected a mapping, got {cfg!r}")
-        raw = C.get(cfg, "speeds_mps", prefix)
+        raw = config.get(cfg, "speeds_mps", prefix)
         if not isinstance(raw, list | tuple) or len(raw) < 4:
             raise ConfigError(f"{prefix}speeds_mps", f"expected >= 4 speeds, got {raw!r}")
         speeds = tuple(
-            C.check_number(f"{prefix}speeds_mps[{i}]", v, lo=0.0) for i, v in enumerate(raw)
+            config.check_number(f"{prefix}speeds_mps[{i}]", v, lo=0.0) for i, v in enumerate(raw)
         )
         if any(b <= a for a, b in zip(speeds, speeds[1:], strict=False)):
             raise ConfigError(f"{prefix}speeds_mps", f"must increase strictly, got {list(raw)}")
@@ -82,22 +82,22 @@ class ScheduleSpec:
                 f"{prefix}speeds_mps",
                 f"must cover the envelope {list(SPEED_RANGE)} m/s, got {speeds[0]}..{speeds[-1]}",
             )
-        m = C.get(cfg, "climb_points", prefix)
+        m = config.get(cfg, "climb_points", prefix)
         if isinstance(m, bool) or not isinstance(m, int) or m < 1 or m % 2 == 0:
             raise ConfigError(f"{prefix}climb_points", f"expected an odd integer >= 1, got {m!r}")
-        against = C.get(cfg, "delta_against", prefix)
+        against = config.get(cfg, "delta_against", prefix)
         if against not in DELTA_AGAINST:
             raise ConfigError(f"{prefix}delta_against", f"one of {DELTA_AGAINST}, got {against!r}")
         return cls(
             speeds=speeds,
-            altitude=C.number(cfg, "altitude_m", prefix, lo=0.0),
-            derivative_step=C.number(
+            altitude=config.number(cfg, "altitude_m", prefix, lo=0.0),
+            derivative_step=config.number(
                 cfg, "derivative_step", prefix, lo=0.0, hi=1e-2, strict_lo=True
             ),
             climb_points=m,
-            climb_max=C.number(cfg, "climb_max_mps", prefix, lo=0.0, hi=20.0),
+            climb_max=config.number(cfg, "climb_max_mps", prefix, lo=0.0, hi=20.0),
             path_angle_max=math.radians(
-                C.number(cfg, "path_angle_max_deg", prefix, lo=0.0, hi=45.0)
+                config.number(cfg, "path_angle_max_deg", prefix, lo=0.0, hi=45.0)
             ),
             delta_against=against,
         )

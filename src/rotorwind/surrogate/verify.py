@@ -16,7 +16,7 @@ from pathlib import Path
 
 import torch
 
-from .. import config as C
+from .. import config
 from ..errors import ConfigError
 from ..vehicle.params import VehicleParams
 from .coefficient_set import reference_point
@@ -102,7 +102,7 @@ def json_safe(obj):
 
 
 def _int(cfg, key, lo):
-    v = C.get(cfg, key)
+    v = config.get(cfg, key)
     if isinstance(v, bool) or not isinstance(v, int) or v < lo:
         raise ConfigError(key, f"expected an integer >= {lo}, got {v!r}")
     return v
@@ -123,14 +123,14 @@ def schedule_errors(P, cs, cfg: Mapping, prefix: str = "schedule.") -> list:
     the quantity's max |value| over the table."""
     from .schedule import default_spec, delta_of, operating_schedule, trim_point
 
-    speeds = C.get(cfg, "speeds_mps", prefix)
-    climbs = C.get(cfg, "climbs_mps", prefix)
+    speeds = config.get(cfg, "speeds_mps", prefix)
+    climbs = config.get(cfg, "climbs_mps", prefix)
     for key, v in (("speeds_mps", speeds), ("climbs_mps", climbs)):
         if not isinstance(v, list | tuple) or not v:
             raise ConfigError(f"{prefix}{key}", f"expected a non-empty list, got {v!r}")
         for i, x in enumerate(v):
-            C.check_number(f"{prefix}{key}[{i}]", x, lo=0.0 if key == "speeds_mps" else None)
-    target = C.number(cfg, "target_pct", prefix, lo=0.0, strict_lo=True)
+            config.check_number(f"{prefix}{key}[{i}]", x, lo=0.0 if key == "speeds_mps" else None)
+    target = config.number(cfg, "target_pct", prefix, lo=0.0, strict_lo=True)
     spec = default_spec()
     sched = operating_schedule(P, cs, spec)
     u_net = cs.controls_ref.tolist()
@@ -177,16 +177,16 @@ def verify(cfg, run_dir=None) -> dict:
     """
     from .export import load_coefficient_set
 
-    cfg = C.to_plain(cfg)
+    cfg = config.to_plain(cfg)
     n = _int(cfg, "n_samples", MIN_SAMPLES)
     n_grid = _int(cfg, "grid_points", 2)
     seed = _int(cfg, "seed", 0)
-    target = C.number(cfg, "target_pct", lo=0.0, strict_lo=True)
-    zero_tol = C.number(cfg, "zero_tol", lo=0.0)
-    near = NearOp.from_config(C.get(cfg, "near_op"), "near_op.")
+    target = config.number(cfg, "target_pct", lo=0.0, strict_lo=True)
+    zero_tol = config.number(cfg, "zero_tol", lo=0.0)
+    near = NearOp.from_config(config.get(cfg, "near_op"), "near_op.")
     threads = _int(cfg, "threads", 1)
     torch.set_num_threads(threads)
-    P = VehicleParams.from_config(C.get(cfg, "vehicle"))
+    P = VehicleParams.from_config(config.get(cfg, "vehicle"))
     ckpt = cfg.get("checkpoints")
     cs = load_coefficient_set(ckpt, P)
     analytic = Analytic(P, cs.controls_ref.tolist(), check_convergence=True)
@@ -218,7 +218,7 @@ def verify(cfg, run_dir=None) -> dict:
         ),
     }
     der_ok = all(v <= 1e-9 for v in der_err.values())
-    sched_rows = schedule_errors(P, cs, C.get(cfg, "schedule"))
+    sched_rows = schedule_errors(P, cs, config.get(cfg, "schedule"))
     report = {
         "checkpoints": str(cs.path.parent),
         "vehicle_digest": cs.vehicle_digest,
