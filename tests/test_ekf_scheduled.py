@@ -67,9 +67,15 @@ def _schedule(V=(28.0, 32.0), h=(90.0, 110.0), policy="clamp"):
     }
 
 
-def _filter(cfg, vehicle, **schedule):
+def _noise_free_tuning():
+    """The EKF process noise the evaluation uses on noise-free logs (tuned without noise)."""
+    nf = next(v for v in _compose("evaluate")["variants"] if v["name"] == "noise_free")
+    return {k: v for k, v in nf["estimator_overrides"]["ekf"].items() if k != "initial_state"}
+
+
+def _filter(cfg, vehicle, tuning=None, **schedule):
     params, coefs = vehicle
-    est = dict(cfg["scheduled"], schedule=_schedule(**schedule))
+    est = dict(cfg["scheduled"], **(tuning or {}), schedule=_schedule(**schedule))
     sensors = SensorNoise.from_config(cfg["sensors"])
     return build_estimator(est, params, sensors, coefs)
 
@@ -204,7 +210,7 @@ def test_table_nodes_are_the_refreshed_filters_steady_gain(cfg, vehicle):
 
 
 def test_steady_wind_converges_and_solvers_agree(cfg, vehicle, steady_log):
-    sch = _filter(cfg, vehicle)
+    sch = _filter(cfg, vehicle, _noise_free_tuning())  # a noise-free log
     (est,) = estimate(sch, steady_log)
     err = est.wind - steady_log.wind_true
     # the last second: measured (0.0019, 0.0008, 0.0024) m/s on a 1 m/s wind; ~4x that
@@ -221,7 +227,7 @@ def test_steady_wind_converges_and_solvers_agree(cfg, vehicle, steady_log):
             for k, v in vars(steady_log).items()
         }
     )
-    seq = _filter(cfg, vehicle)
+    seq = _filter(cfg, vehicle, _noise_free_tuning())
     seq.cfg = type(seq.cfg)(**{**vars(seq.cfg), "solver": "sequential"})
     (ref,) = estimate(seq, short)
     np.testing.assert_allclose(ref.wind, est.wind[:81], atol=1e-9)
@@ -270,8 +276,9 @@ def test_comparison_command_two_cases(tmp_path):
         for c in var["cases"].values():
             ref, sch = (np.array(c[k]["rmse_mps"]) for k in ("ekf", "ekf_scheduled"))
             np.testing.assert_allclose(sch, ref, rtol=0.1)  # measured within 4 %
-            if vname == "paper":  # the 0.1 m/s velocity noise dominates v_g: 0.91-1.26 m/s
-                assert ref[1] > 0.3 and sch[1] > 0.3
+            if vname == "paper":  # the sensor noise is felt: v_g rmse 0.025 m/s with the
+                # process noise tuned on the tuning set (noise-free case 1: 2.8e-5)
+                assert ref[1] > 0.005 and sch[1] > 0.005
     # noise-free case 1 has no lateral wind: v_g stays at 2.8e-5 m/s rms
     c1 = saved["variants"]["noise_free"]["cases"]["case1"]
     assert max(c1["ekf"]["rmse_mps"][1], c1["ekf_scheduled"]["rmse_mps"][1]) < 1e-4
