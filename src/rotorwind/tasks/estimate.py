@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,8 @@ from ..evaluation.consistency import estimate_report
 from ..flight.logio import read_log
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
+
+_log = logging.getLogger(__name__)
 
 
 def score_mask(t, start: float) -> np.ndarray:
@@ -47,6 +50,21 @@ def scores(t, est, truth, start: float) -> dict:
     return out
 
 
+def vehicle_mismatch(log, params: VehicleParams) -> str | None:
+    """A simulated log records the digest of the vehicle that flew it: when it is not the
+    estimator's vehicle, say so in one warning line (and estimate.json) instead of silently
+    estimating with the wrong model.  None when they agree or the log does not say."""
+    flown = (log.meta or {}).get("vehicle_digest")
+    if not flown or flown == params.digest():
+        return None
+    note = (
+        f"the log was flown by vehicle {flown}, the estimator models {params.digest()}: "
+        "pass the log's vehicle config (vehicle=... or vehicle.* overrides) or expect a biased wind"
+    )
+    _log.warning(note)
+    return note
+
+
 def run(cfg, out_dir: Path) -> dict:
     """Estimate the wind [m/s, NED] of one logged flight (cfg['log']) and write estimate.npz and the
     scores [m/s] into out_dir."""
@@ -57,6 +75,7 @@ def run(cfg, out_dir: Path) -> dict:
     log = read_log(cfg["log"], estimators=(name,) if name in ("vt", "ekf") else ("vt", "ekf"))
     start = number(cfg, "score_from_s", lo=0.0)
     score_mask(log.t, start)  # refuse before the estimate runs
+    vehicle_note = vehicle_mismatch(log, params)
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
     estimator = build_estimator(cfg["estimator"], params, sensors, coefs)
     (est,) = estimate(estimator, log)
@@ -68,6 +87,7 @@ def run(cfg, out_dir: Path) -> dict:
         "wall_time_s": est.diagnostics["wall_time_s"],
         **scores(est.t, est.wind, log.wind_true, start),
         "diagnostics": est.diagnostics,
+        "vehicle_mismatch": vehicle_note,
         # bias alarm: does the model fit the log at this wind? (one warning line if not)
         "model_fit": model_fit(estimator, log, est, sensors, cfg.get("fit_check")),
     }
