@@ -213,8 +213,9 @@ def test_steady_wind_converges_and_solvers_agree(cfg, vehicle, steady_log):
     sch = _filter(cfg, vehicle, _noise_free_tuning())  # a noise-free log
     (est,) = estimate(sch, steady_log)
     err = est.wind - steady_log.wind_true
-    # the last second: measured (0.0019, 0.0008, 0.0024) m/s on a 1 m/s wind; ~4x that
-    assert np.abs(err[-100:].mean(0)).max() < 0.01
+    # measured 0.0117 m/s with the noise-free tuned process noise (wind 8.56 m/s/sqrt(s): a
+    # wider band than the former 2.0, which gave 0.0024); ~2.5x that
+    assert np.abs(err[-100:].mean(0)).max() < 0.03
     assert np.abs(err[0]).max() > 0.9  # it did start from zero wind
     d = est.diagnostics
     assert d["table_lookups"] == len(steady_log.t) and d["table_clamped"] == 0
@@ -275,13 +276,15 @@ def test_comparison_command_two_cases(tmp_path):
     for vname, var in saved["variants"].items():
         for c in var["cases"].values():
             ref, sch = (np.array(c[k]["rmse_mps"]) for k in ("ekf", "ekf_scheduled"))
-            np.testing.assert_allclose(sch, ref, rtol=0.1)  # measured within 4 %
+            # measured within 4 %; atol for a component with no wind (case-1 v_g: 7e-4 m/s)
+            np.testing.assert_allclose(sch, ref, rtol=0.1, atol=0.002)
             if vname == "paper":  # the sensor noise is felt: v_g rmse 0.025 m/s with the
                 # process noise tuned on the tuning set (noise-free case 1: 2.8e-5)
                 assert ref[1] > 0.005 and sch[1] > 0.005
-    # noise-free case 1 has no lateral wind: v_g stays at 2.8e-5 m/s rms
+    # noise-free case 1 has no lateral wind: v_g stays at 7.6e-4 m/s rms (2.8e-5 with the former
+    # process noise; this is the realistic variant's tuning on a noise-free log)
     c1 = saved["variants"]["noise_free"]["cases"]["case1"]
-    assert max(c1["ekf"]["rmse_mps"][1], c1["ekf_scheduled"]["rmse_mps"][1]) < 1e-4
+    assert max(c1["ekf"]["rmse_mps"][1], c1["ekf_scheduled"]["rmse_mps"][1]) < 3e-3
     report = (tmp_path / "scheduled_ekf.md").read_text()
     assert "| case3 | ekf_scheduled |" in report and "Sensors: noise_free" in report
     assert out["summary"]["paper"]["wall_time_s"]["ekf"] > 0
