@@ -23,17 +23,8 @@ from ..errors import ConfigError
 from ..estimation.factory import build_estimator, coefficient_set, estimate
 from ..estimation.fit_check import model_fit
 from ..flight.run import Setup, fly
-from ..flight.sensors import SensorNoise
+from ..flight.sensors import ZERO_NOISE, SensorNoise
 from ..vehicle.params import VehicleParams
-
-ZERO_NOISE = {
-    "accel_sigma_mps2": 0.0,
-    "velocity_sigma_mps": 0.0,
-    "angle_sigma_rad": 0.0,
-    "rate_sigma_radps": 0.0,
-    "position_xy_sigma_m": 0.0,
-    "position_z_sigma_m": 0.0,
-}
 
 #: name -> (keys into the vehicle config, description); each is scaled by (1 + step/100).
 PARAMETERS = {

@@ -35,6 +35,17 @@ STATE_SIGMA_KEYS = {
 }
 
 
+#: Sensor-config overrides of a noise-free flight (every sigma 0; the estimators keep their R).
+ZERO_NOISE = {
+    "accel_sigma_mps2": 0.0,
+    "velocity_sigma_mps": 0.0,
+    "angle_sigma_rad": 0.0,
+    "rate_sigma_radps": 0.0,
+    "position_xy_sigma_m": 0.0,
+    "position_z_sigma_m": 0.0,
+}
+
+
 @dataclass(frozen=True)
 class SensorNoise:
     """Standard deviations of the measurement noise.
