@@ -13,16 +13,18 @@ def conf_yaml(rel: str) -> dict:
     return yaml.safe_load((CONF_DIR / rel).read_text())
 
 
-def short_flight(duration: float, wind_block: dict, noise: bool = True, seed: int = 0):
-    """A closed-loop flight at 30 m/s, 100 m in `wind_block` (a case's `wind`), logged with the
-    paper's sensor noise or none."""
+def short_flight(
+    duration: float, wind_block: dict, noise: bool = True, seed: int = 0, speed: float = 30.0
+):
+    """A closed-loop level flight at `speed` [m/s] (30: the paper's), 100 m in `wind_block` (a
+    case's `wind`), logged with the paper's sensor noise or none."""
     sensors = conf_yaml("sensors/paper.yaml")
     if not noise:
         sensors = {k: (0.0 if k != "vt_uses_true_state" else v) for k, v in sensors.items()}
     case = {
         "name": "test",
         "duration_s": duration,
-        "speed_mps": 30.0,
+        "speed_mps": speed,
         "altitude_m": 100.0,
         "seed": seed,
         "window_s": [0.0, duration],

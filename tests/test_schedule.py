@@ -12,13 +12,12 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from flight_fixtures import conf_yaml
+from flight_fixtures import conf_yaml, short_flight
 
 from rotorwind.errors import ConfigError
 from rotorwind.estimation.base import stack_logs
 from rotorwind.estimation.nn_model import NetworkLoads, network_model
 from rotorwind.estimation.vt import VariationalEstimator, VTConfig
-from rotorwind.flight.run import Setup, fly
 from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
 from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.surrogate.schedule import (
@@ -212,27 +211,8 @@ def test_analytic_coefficient_set_uses_the_same_schedule(params):
 
 
 def _level_flight(speed, duration, wind):
-    sensors = {
-        k: (0.0 if k != "vt_uses_true_state" else v)
-        for k, v in conf_yaml("sensors/paper.yaml").items()
-    }
-    case = {
-        "name": "test",
-        "duration_s": duration,
-        "speed_mps": speed,
-        "altitude_m": 100.0,
-        "seed": 0,
-        "window_s": [0.0, duration],
-        "wind": {"mean_mps": list(wind)},
-    }
-    cfg = {
-        "vehicle": conf_yaml("vehicle/shrouded_fan.yaml"),
-        "controller": conf_yaml("controller/lqr.yaml"),
-        "sim": conf_yaml("sim/default.yaml"),
-        "sensors": sensors,
-        "case": case,
-    }
-    return fly(Setup.from_config(cfg), progress=False).log
+    """A noise-free level flight at `speed` in a steady wind (the shared test flight)."""
+    return short_flight(duration, {"mean_mps": list(wind)}, noise=False, speed=speed)
 
 
 @pytest.mark.slow
