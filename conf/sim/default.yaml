@@ -1,5 +1,6 @@
 # Closed-loop integration and flight-envelope limits.
 dt_s: 0.005               # s, fixed RK4 step (200 Hz); fastest closed-loop pole ~ -120 1/s needs <= 0.02 s; assumed
+wind_sample_s: 0.0025     # s, grid of the wind record (turbulence drawn on it, then taken at the RK4 half steps): a flight at another dt sees the same wind; null = dt/2; assumed
 log_rate_hz: 100.0        # Hz, logged sample rate; paper-like sensor rate, assumed
 max_attitude_deg: 80.0    # deg, |phi| and |theta| limit of the envelope; issue spec
 airspeed_range_mps: [0.0, 45.0]  # m/s, airspeed envelope; issue spec

@@ -15,6 +15,7 @@ refresh). Without a plan `set_time` does nothing and the law is the paper's fixe
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,6 +82,7 @@ class StabilityAugmentation:
         self.A, self.B = lin.A[:N_REG, :N_REG], lin.B[:N_REG]
         self.gain = lqr_gain(self.A, self.B, self.Q, self.R)
         self.x_lin = np.asarray(x[:N_REG], dtype=float)
+        self._drift_ref = None  # the drift test's float copy of x_lin is rebuilt
         self.refreshes += 1
 
     def set_time(self, t: float) -> None:
@@ -94,15 +96,48 @@ class StabilityAugmentation:
     def open_loop_eigenvalues(self) -> np.ndarray:
         return np.linalg.eigvals(self.A)
 
+    def _rows(self):
+        """(Gamma's rows, x_ref, u_ref) as float tuples for the law, rebuilt when one of the
+        three arrays was replaced (a redesign, a plan's set_time)."""
+        src = self.__dict__.get("_law_src")
+        if (
+            src is None
+            or src[0] is not self.gain
+            or src[1] is not self.x_ref
+            or (src[2] is not self.u_ref)
+        ):
+            self._law_src = (self.gain, self.x_ref, self.u_ref)
+            self._law_rows = (
+                tuple(tuple(r) for r in np.asarray(self.gain, dtype=float).tolist()),
+                tuple(np.asarray(self.x_ref, dtype=float).tolist()),
+                tuple(np.asarray(self.u_ref, dtype=float).tolist()),
+            )
+        return self._law_rows
+
     def law(self, x) -> tuple:
-        """u = u_ref - Gamma (x - x_ref) with the current Gamma (no rescheduling)."""
-        return tuple((self.u_ref - self.gain @ (np.asarray(x[:N_REG]) - self.x_ref)).tolist())
+        """u = u_ref - Gamma (x - x_ref) with the current Gamma (no rescheduling); on floats
+        (a 4x9 product in numpy costs more in call overhead than in arithmetic)."""
+        (g0, g1, g2, g3), xr, (u0, u1, u2, u3) = self._rows()
+        dx = list(map(operator.sub, x[:N_REG], xr))
+        mul = operator.mul
+        return (
+            u0 - sum(map(mul, g0, dx)),
+            u1 - sum(map(mul, g1, dx)),
+            u2 - sum(map(mul, g2, dx)),
+            u3 - sum(map(mul, g3, dx)),
+        )
 
     def __call__(self, x) -> tuple:
         """Controls for state x (12 components); refreshes Gamma first when x drifted too far
         from the last design point."""
-        xr = np.asarray(x[:N_REG])
-        if np.max(np.abs(xr - self.x_lin) / self.scale) > self.cfg.threshold:
-            u = self.u_ref - self.gain @ (xr - self.x_ref)
+        xl, sc = self.__dict__.get("_drift_ref") or self._drift()
+        drift = max(abs(a - b) / c for a, b, c in zip(x[:N_REG], xl, sc, strict=True))
+        if drift > self.cfg.threshold:  # the design point's controls as before (numpy)
+            u = self.u_ref - self.gain @ (np.asarray(x[:N_REG], dtype=float) - self.x_ref)
             self._design(x, tuple(u))
         return self.law(x)
+
+    def _drift(self):
+        """(x_lin, scale) as float tuples for the drift test (x_lin changes at each design)."""
+        self._drift_ref = (tuple(self.x_lin.tolist()), tuple(self.scale.tolist()))
+        return self._drift_ref

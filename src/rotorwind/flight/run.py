@@ -126,8 +126,24 @@ class Flight:
     reference: PlanReference | None = None  # the flown plan, None for level flight
 
 
-def fly(setup: Setup, progress: bool = True) -> Flight:
-    """Simulate the setup's case under the LQR and return the noisy flight log."""
+@dataclass
+class FlightInputs:
+    """What `simulate` gets for one setup (built by `prepare`), and the sensor-noise generator
+    that `finish` draws the measurements from."""
+
+    model: VehicleModel
+    trim: Trim
+    sas: StabilityAugmentation
+    reference: PlanReference | None
+    wind_half: np.ndarray  # (2 n_steps + 1, 3) NED [m/s]
+    wind_left: np.ndarray  # (n_steps, 3)
+    shear: object  # altitude [m] -> (3,) NED [m/s], or None
+    n_steps: int
+    sensor_rng: np.random.Generator
+
+
+def prepare(setup: Setup) -> FlightInputs:
+    """Trim, controller and wind of the setup's case: the inputs of its closed-loop flight."""
     case, sim = setup.case, setup.sim
     model = VehicleModel(setup.params, AnalyticLoads(setup.params))
     ref = speed_at = None
@@ -143,36 +159,49 @@ def fly(setup: Setup, progress: bool = True) -> Flight:
     )
     wind = build_wind(case.wind, case.speed, case.altitude, speed_at=speed_at)
     n_steps = round(case.duration / sim.dt)
-    times = np.arange(2 * n_steps + 1) * (sim.dt / 2)
+    times, stride = sim.wind_times(n_steps)  # the record's grid does not depend on dt
     if ref is None:
-        wind_half = wind.sample(times, wind_rng)
+        wind_half = wind.sample(times, wind_rng)[::stride]
     else:  # turbulence frozen along the plan's path (wind.py docstring)
         cmd = ref.command(times)
         distance = np.concatenate(
             [[0.0], np.cumsum(0.5 * (cmd[1:, 0] + cmd[:-1, 0]) * np.diff(times))]
         )
-        wind_half = wind.sample_along(times, wind_rng, distance, cmd[:, 1])
+        wind_half = wind.sample_along(times, wind_rng, distance, cmd[:, 1])[::stride]
     wind_left = wind_half[2::2] + left_limit_correction(wind, n_steps, sim.dt)
+    shear = None if wind.shear is None else wind.shear.at_altitude
+    return FlightInputs(model, trim, sas, ref, wind_half, wind_left, shear, n_steps, sensor_rng)
+
+
+def fly(setup: Setup, progress: bool = True) -> Flight:
+    """Simulate the setup's case under the LQR and return the noisy flight log."""
+    inp = prepare(setup)
     with tqdm(
-        total=n_steps,
-        desc=f"simulate {case.name}",
+        total=inp.n_steps,
+        desc=f"simulate {setup.case.name}",
         unit="step",
         disable=not progress,
         mininterval=0.5,
         leave=False,
     ) as bar:
         result = simulate(
-            model,
-            sas,
-            wind_half,
-            trim.state,
-            n_steps,
-            sim,
+            inp.model,
+            inp.sas,
+            inp.wind_half,
+            inp.trim.state,
+            inp.n_steps,
+            setup.sim,
             progress=lambda n: bar.update(n - bar.n) if n % 500 == 0 else None,
-            wind_left=wind_left,
-            shear=None if wind.shear is None else wind.shear.at_altitude,
+            wind_left=inp.wind_left,
+            shear=inp.shear,
         )
-    state_meas, accel_meas = setup.sensors.measure(result.state, result.accel, sensor_rng)
+    return finish(setup, inp, result)
+
+
+def finish(setup: Setup, inp: FlightInputs, result: SimResult) -> Flight:
+    """The flight of `prepare`'s inputs from its simulator result: sensor noise and the log."""
+    case, sim, ref = setup.case, setup.sim, inp.reference
+    state_meas, accel_meas = setup.sensors.measure(result.state, result.accel, inp.sensor_rng)
     meta = {
         "case": case.name,
         "seed": case.seed,
@@ -194,4 +223,4 @@ def fly(setup: Setup, progress: bool = True) -> Flight:
         wind_true=result.wind,
         meta=meta,
     )
-    return Flight(log.validate(), trim, sas, result, ref)
+    return Flight(log.validate(), inp.trim, inp.sas, result, ref)

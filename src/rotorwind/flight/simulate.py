@@ -16,7 +16,8 @@ from .. import config
 from ..constants import DEG
 from ..errors import ConfigError, EnvelopeError
 from ..gcpause import without_gc
-from ..vehicle.dynamics import STATE_NAMES, VehicleModel
+from ..vehicle.dynamics import STATE_NAMES, AnalyticLoads, VehicleModel
+from ..vehicle.kernel import AUX_NAMES, AnalyticRHS
 from .lqr import StabilityAugmentation
 
 
@@ -26,6 +27,7 @@ class SimConfig:
     log_every: int  # internal steps per logged sample
     max_attitude: float  # rad
     airspeed_range: tuple[float, float]  # m/s
+    wind_sample: float | None = None  # s, grid of the wind record; None: dt / 2
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "sim.") -> SimConfig:
@@ -39,12 +41,32 @@ class SimConfig:
                 f"1/(rate*dt) must be a whole number >= 1, got rate {rate} Hz with dt {dt} s",
             )
         lo, hi = config.vector(cfg, "airspeed_range_mps", 2, prefix, lo=0.0)
+        grid = cfg.get("wind_sample_s")
+        if grid is not None:
+            grid = config.number(cfg, "wind_sample_s", prefix, lo=0.0, strict_lo=True)
+            ratio = dt / 2 / grid
+            if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-9:
+                raise ConfigError(
+                    prefix + "wind_sample_s",
+                    f"dt/2 must be a whole multiple of it, got dt {dt} s and {grid} s "
+                    "(or set it to null: the wind is then sampled at dt/2)",
+                )
         return cls(
             dt,
             every,
             config.number(cfg, "max_attitude_deg", prefix, lo=0.0, hi=90.0) * DEG,
             (lo, hi),
+            grid,
         )
+
+    def wind_times(self, n_steps: int) -> tuple[np.ndarray, int]:
+        """(times [s] of the wind record, stride): record[::stride] is the wind at the RK4
+        stages' half steps (2 n_steps + 1 of them).  The record's grid is wind_sample, not
+        dt / 2, so a turbulence draw does not depend on dt: flights at two steps see the same
+        wind where their stages coincide."""
+        grid = self.dt / 2 if self.wind_sample is None else self.wind_sample
+        stride = round(self.dt / 2 / grid)
+        return np.arange(2 * n_steps * stride + 1) * (self.dt / 2 / stride), stride
 
 
 @dataclass
@@ -62,14 +84,10 @@ class SimResult:
     refreshes: int
 
 
-def _axpy(x, k, h):
-    return tuple(a + h * b for a, b in zip(x, k, strict=True))
-
-
 def _check_finite(t, x, cfg: SimConfig):
     """Before the controller runs: a blown-up state must be an EnvelopeError, not a failure of
     the gain refresh deep inside scipy."""
-    if not all(math.isfinite(v) for v in x):
+    if not all(map(math.isfinite, x)):
         _leave(t, x, "non-finite state")
     if abs(x[3]) > cfg.max_attitude or abs(x[4]) > cfg.max_attitude:
         _leave(t, x, f"attitude beyond +-{math.degrees(cfg.max_attitude):.0f} deg")
@@ -80,16 +98,24 @@ def _leave(t, x, reason):
     raise EnvelopeError(f"flight left the envelope at t = {t:.3f} s: {reason}; state: {state}")
 
 
-def _check_envelope(t, x, airspeed, cfg: SimConfig):
-    reason = None
-    if not all(math.isfinite(v) for v in x):
-        reason = "non-finite state"
-    elif abs(x[3]) > cfg.max_attitude or abs(x[4]) > cfg.max_attitude:
-        reason = f"attitude beyond +-{math.degrees(cfg.max_attitude):.0f} deg"
-    elif not cfg.airspeed_range[0] <= airspeed <= cfg.airspeed_range[1]:
-        reason = f"airspeed {airspeed:.2f} m/s outside {list(cfg.airspeed_range)} m/s"
-    if reason:
-        _leave(t, x, reason)
+def _check_airspeed(t, x, airspeed, cfg: SimConfig):
+    """The envelope's airspeed range (the state was checked by _check_finite at this t)."""
+    if not cfg.airspeed_range[0] <= airspeed <= cfg.airspeed_range[1]:
+        _leave(t, x, f"airspeed {airspeed:.2f} m/s outside {list(cfg.airspeed_range)} m/s")
+
+
+def right_hand_side(model: VehicleModel):
+    """f(x, u, w) -> (x_dot, specific force, aux in AUX_NAMES order) on floats: the flattened
+    kernel for the analytic vehicle (same values to round-off, ~2x cheaper), else the model's
+    own evaluate."""
+    if type(model) is VehicleModel and type(model.loads) is AnalyticLoads:
+        return AnalyticRHS(model.params).evaluate
+
+    def generic(x, u, w):
+        xdot, acc, aux = model.evaluate(tuple(x), u, w)
+        return xdot, acc, tuple(aux[a] for a in AUX_NAMES)
+
+    return generic
 
 
 def _no_time(t):
@@ -136,9 +162,11 @@ def simulate(
     """
     start = time.perf_counter()
     dt, every = cfg.dt, cfg.log_every
+    h2, h6 = dt / 2, dt / 6
     wind = [tuple(w) for w in np.asarray(wind_half, dtype=float).tolist()]
     ends = wind[2::2] if wind_left is None else [tuple(w) for w in np.asarray(wind_left).tolist()]
-    x = tuple(float(v) for v in x0)
+    x = [float(v) for v in x0]
+    f = right_hand_side(model)
     law = sas.law
     at = getattr(sas, "set_time", None) or _no_time  # a controller without a moving reference
     local = _no_shear if shear is None else _sheared(shear)
@@ -149,30 +177,28 @@ def simulate(
         at(t)
         u = sas(x)  # may reschedule Gamma
         w1 = local(wind[2 * n], x)
-        k1, acc, aux = model.evaluate(x, u, w1)
-        _check_envelope(t, x, aux["V"], cfg)
+        k1, acc, aux = f(x, u, w1)
+        _check_airspeed(t, x, aux[4], cfg)
         if n % every == 0:
             rows.append((t, x, k1, u, w1, acc))
-            aux_rows.append(
-                (aux["v_R"], aux["k"], aux["gamma"], aux["alpha"], aux["V"], aux["power"])
-            )
+            aux_rows.append(aux)
             if progress is not None:
                 progress(n)
         if n == n_steps:
             break
         wm = wind[2 * n + 1]
-        at(t + dt / 2)
-        x2 = _axpy(x, k1, dt / 2)
-        k2 = model.rhs(x2, law(x2), local(wm, x2))
-        x3 = _axpy(x, k2, dt / 2)
-        k3 = model.rhs(x3, law(x3), local(wm, x3))
+        at(t + h2)
+        x2 = [a + h2 * b for a, b in zip(x, k1)]  # noqa: B905 (12 and 12, hot loop)
+        k2 = f(x2, law(x2), local(wm, x2))[0]
+        x3 = [a + h2 * b for a, b in zip(x, k2)]  # noqa: B905
+        k3 = f(x3, law(x3), local(wm, x3))[0]
         at(t + dt)
-        x4 = _axpy(x, k3, dt)
-        k4 = model.rhs(x4, law(x4), local(ends[n], x4))
-        x = tuple(
-            a + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
-            for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4, strict=True)
-        )
+        x4 = [a + dt * b for a, b in zip(x, k3)]  # noqa: B905
+        k4 = f(x4, law(x4), local(ends[n], x4))[0]
+        x = [
+            a + h6 * (b1 + 2 * b2 + 2 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)  # noqa: B905
+        ]
     cols = list(zip(*rows, strict=True))
     aux_arr = np.asarray(aux_rows)
     return SimResult(
@@ -182,10 +208,7 @@ def simulate(
         controls=np.asarray(cols[3]),
         wind=np.asarray(cols[4]),
         accel=np.asarray(cols[5]),
-        aux={
-            name: aux_arr[:, i]
-            for i, name in enumerate(("v_R", "k", "gamma", "alpha", "V", "power"))
-        },
+        aux={name: aux_arr[:, i] for i, name in enumerate(AUX_NAMES)},
         wall_time=time.perf_counter() - start,
         refreshes=sas.refreshes,
     )
