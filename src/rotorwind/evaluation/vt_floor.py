@@ -24,9 +24,10 @@ def numpy_networks(coefs, group: str):
     """(w0, b0, w1, b1, w2, c) of `group`'s live force networks as numpy arrays."""
     L, H, w0, b0, w1, b1, w2, c = coefs._fused(group, FORCE_OUTPUTS)
     # Layer 2 of the L networks as one block-diagonal (L H, L H) product: one BLAS call per
-    # sample instead of an einsum (numpy's per-call cost dominates at these sizes).
-    blocks = torch.block_diag(*w1.unbind(0)).numpy()
-    return w0.numpy(), b0.numpy(), blocks, b1.reshape(-1).numpy(), w2.numpy(), c.numpy()
+    # sample instead of an einsum (numpy's per-call cost dominates at these sizes).  The
+    # folded set is already block-diagonal for the few force networks (export._BLOCK_DIAG_MAX).
+    blocks = w1 if w1.dim() == 2 else torch.block_diag(*w1.unbind(0))
+    return w0.numpy(), b0.numpy(), blocks.numpy(), b1.reshape(-1).numpy(), w2.numpy(), c.numpy()
 
 
 def forward_vjp(net, x: np.ndarray, v: np.ndarray):

@@ -49,6 +49,13 @@ ZERO_RULE = (
     "A coefficient whose max |value| over its box is below zero_tol (by the axial symmetry) has "
     "out_mean = out_std = 0: its network returns exactly 0; its criterion is max |NN| == 0."
 )
+# Up to this many live networks, layer 2 is one block-diagonal (L H, L H) matmul instead of a
+# batched (L, M, H) product: no layout copies of the (M, L H) activations, forward or reverse.
+# Measured (fwd + input gradient, loaded 2-core machine, M = 800 / 5001 / 20000 samples):
+# 2 networks 0.40 / 0.62 / 0.57 of the bmm path's time; 3: 0.98 / 0.85 / 0.85; 5: 1.04 / 1.25 /
+# 0.98.  Kept at 2 (the accelerometer model's force networks, the VT), the 3- and 5-network
+# sets of the EKF stay on the batched product.
+_BLOCK_DIAG_MAX = 2
 _VERSIONED = ("rotorwind", "torch", "lightning", "safetensors", "hydra-core", "numpy")
 
 
@@ -279,7 +286,8 @@ class NetworkCoefficientSet:
     def _fused(self, group, outputs):
         """`_subset`'s networks folded for `_evaluate` (cached): the input normalisation into
         the first layer, the output scaling and the placement in the six columns into the
-        last.  Same networks to round-off (~1e-16), with 5 ops a pass instead of ~20."""
+        last.  Same networks to round-off (~1e-16), with 5 ops a pass instead of ~20.  Up to
+        `_BLOCK_DIAG_MAX` networks, layer 2 is block-diagonal (w1 (L H, L H), b1 (L H,))."""
         key = (group, outputs)
         if key not in self._fused_cache:
             live, (ws, bs, lo, hi, mean, std) = self._subset(group, outputs)
@@ -300,7 +308,10 @@ class NetworkCoefficientSet:
             for j, i in enumerate(live):
                 w2[j * H : (j + 1) * H, i] = std[j, 0] * ws[2][j, :, 0]
                 c[i] = mean[j, 0] + std[j, 0] * bs[2][j, 0, 0]
-            self._fused_cache[key] = (L, H, w0, b0, ws[1].contiguous(), bs[1].contiguous(), w2, c)
+            w1, b1 = ws[1].contiguous(), bs[1].contiguous()
+            if L <= _BLOCK_DIAG_MAX:  # layer 2 as one (L H, L H) product on (M, L H) rows
+                w1, b1 = torch.block_diag(*w1.unbind(0)), b1.reshape(L * H)
+            self._fused_cache[key] = (L, H, w0, b0, w1, b1, w2, c)
         return self._fused_cache[key]
 
     def _evaluate(self, group, a, b, outputs=None):
@@ -315,6 +326,9 @@ class NetworkCoefficientSet:
         L, H, w0, b0, w1, b1, w2, c = fused
         x = torch.stack((a.reshape(-1), b.reshape(-1)), -1)  # (M, 2)
         M = x.shape[0]
+        if w1.dim() == 2:  # block-diagonal layer 2: no (L, M, H) layout copies either way
+            h = torch.tanh(torch.addmm(b1, torch.tanh(torch.addmm(b0, x, w0)), w1))
+            return torch.addmm(c, h, w2).reshape(*shape, 6)
         h = torch.tanh(torch.addmm(b0, x, w0)).view(M, L, H).transpose(0, 1)  # (L, M, H)
         h = torch.tanh(torch.baddbmm(b1, h, w1))
         return torch.addmm(c, h.transpose(0, 1).reshape(M, L * H), w2).reshape(*shape, 6)
