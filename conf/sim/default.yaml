@@ -1,5 +1,5 @@
 # Closed-loop integration and flight-envelope limits.
-dt_s: 0.005               # s, fixed RK4 step (200 Hz); fastest closed-loop pole ~ -120 1/s needs <= 0.02 s; assumed
+dt_s: 0.01                # s, fixed RK4 step (100 Hz): the fastest closed-loop pole, ~ -126 1/s, gives |lambda dt| = 1.26, inside RK4's stability region (2.79); measured against 0.005 s (python -m rotorwind.flight.step_study OUT.json 20, same wind): max |state diff| over the five 50 s cases 1.5e-4 m/s (u, case 3), 3e-5 rad/s, 1e-3 m, accel 1e-3 m/s^2; every VT/smoother paper check on the 20 s cases moved by <= 1.6e-5 of its bar (case 2 VT |<wg> err| 4.7e-7 m/s); issue 14
 wind_sample_s: 0.0025     # s, grid of the wind record (turbulence drawn on it, then taken at the RK4 half steps): a flight at another dt sees the same wind; null = dt/2; assumed
 log_rate_hz: 100.0        # Hz, logged sample rate; paper-like sensor rate, assumed
 max_attitude_deg: 80.0    # deg, |phi| and |theta| limit of the envelope; issue spec
