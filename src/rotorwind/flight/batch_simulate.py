@@ -1,12 +1,15 @@
 """Closed-loop simulation of B flights at once (ensembles, Monte Carlo; issue 14).
 
-The same closed loop as `flight.simulate.simulate`: x' = f(x, u_ref - Gamma dx, w) through
-`vehicle.dynamics.VehicleModel` (the same RHS, here on (B, 12) float64 tensors), the law
-evaluated at every RK4 stage, the same wind arrays (half-step samples and left limits).  Each
-flight keeps its own `StabilityAugmentation`: the refresh rule runs per flight at step starts
-on that flight's state (the same decision as the single-flight loop, with scipy's design), and
-the gains of all flights are stacked for the stages.  A plan's moving reference is taken from
-each controller's `set_time`.  Altitude shear is not supported here (refused).
+The same closed loop as `flight.simulate.simulate`: x' = f(x, u_ref - Gamma dx, w), the law
+evaluated at every RK4 stage, the same wind arrays (half-step samples and left limits).  The
+analytic vehicle runs through its flattened kernel (`vehicle.kernel.AnalyticRHS`) on float64
+numpy arrays of one chunk of flights, state as (12, B) (a component is a contiguous (B,) row,
+so every kernel op is one ufunc over the chunk); another load model goes through
+`VehicleModel.evaluate` on (B, 12) tensors.  Each flight keeps its own
+`StabilityAugmentation`: the refresh rule runs per flight at step starts on that flight's state
+(the same decision as the single-flight loop, with scipy's design), and the gains of all
+flights are stacked for the stages.  A plan's moving reference is taken from each
+controller's `set_time`.  Altitude shear is not supported here (refused).
 """
 
 from __future__ import annotations
@@ -20,11 +23,13 @@ import torch
 
 from ..errors import ConfigError, EnvelopeError
 from ..gcpause import without_gc
-from ..vehicle.dynamics import VehicleModel
+from ..vehicle.dynamics import AnalyticLoads, VehicleModel
+from ..vehicle.kernel import AUX_NAMES, AnalyticRHS
 from .lqr import N_REG
-from .simulate import SimConfig
+from .simulate import SimConfig, SimResult
 
-AUX = ("v_R", "k", "gamma", "alpha", "V", "power")
+AUX = AUX_NAMES
+CHUNK = 512  # flights per chunk: per-op overhead amortised, a chunk's arrays stay in cache
 
 
 @dataclass
@@ -41,65 +46,132 @@ class BatchSimResult:
     wall_time: float  # s
     refreshes: list  # per flight
 
+    def flight(self, b: int) -> SimResult:
+        """Flight b as the single simulator's result (wall_time: the batch's share)."""
+        return SimResult(
+            t=self.t,
+            state=self.state[b],
+            state_dot=self.state_dot[b],
+            controls=self.controls[b],
+            wind=self.wind[b],
+            accel=self.accel[b],
+            aux={a: v[b] for a, v in self.aux.items()},
+            wall_time=self.wall_time / len(self.refreshes),
+            refreshes=self.refreshes[b],
+        )
+
 
 class _Controllers:
-    """B controllers' references and gains as stacked tensors, updated where they change."""
+    """B controllers' references and gains as stacked (.., B) arrays, updated where they
+    change."""
 
     def __init__(self, sases):
         self.sases = list(sases)
-        self.scale = torch.tensor(np.stack([s.scale for s in self.sases]))  # (B, 9)
-        self.threshold = torch.tensor([s.cfg.threshold for s in self.sases])  # (B,)
+        self.scale = np.stack([s.scale for s in self.sases], -1)  # (9, B)
+        self.threshold = np.array([s.cfg.threshold for s in self.sases])  # (B,)
+        self.moving = any(getattr(s, "reference", None) is not None for s in self.sases)
         self._stack()
 
     def _stack(self):
-        self.gain = torch.tensor(np.stack([s.gain for s in self.sases]))  # (B, 4, 9)
-        self.x_lin = torch.tensor(np.stack([s.x_lin for s in self.sases]))  # (B, 9)
+        self.gain = np.stack([s.gain for s in self.sases], -1)  # (4, 9, B)
+        self.x_lin = np.stack([s.x_lin for s in self.sases], -1)  # (9, B)
         self._refs()
 
     def _refs(self):
-        self.x_ref = torch.tensor(np.stack([s.x_ref for s in self.sases]))  # (B, 9)
-        self.u_ref = torch.tensor(np.stack([s.u_ref for s in self.sases]))  # (B, 4)
+        self.x_ref = np.stack([np.asarray(s.x_ref, float) for s in self.sases], -1)  # (9, B)
+        self.u_ref = np.stack([np.asarray(s.u_ref, float) for s in self.sases], -1)  # (4, B)
 
     def set_time(self, t: float):
-        if any(s.reference is not None for s in self.sases):
+        if self.moving:
             for s in self.sases:
                 s.set_time(t)
             self._refs()
 
-    def law(self, x: torch.Tensor) -> torch.Tensor:
-        """u = u_ref - Gamma (x - x_ref) per flight, (B, 4)."""
-        dx = (x[:, :N_REG] - self.x_ref).unsqueeze(-1)
-        return self.u_ref - (self.gain @ dx).squeeze(-1)
+    def law(self, x: np.ndarray) -> np.ndarray:
+        """u = u_ref - Gamma (x - x_ref) per flight, (4, B)."""
+        return self.u_ref - np.einsum("kib,ib->kb", self.gain, x[:N_REG] - self.x_ref)
 
-    def step_start(self, x: torch.Tensor) -> torch.Tensor:
+    def step_start(self, x: np.ndarray) -> np.ndarray:
         """Each controller's refresh rule at its own state, then the law (as `sas(x)`): the
         drift test for all flights at once; only a flight past it goes through its own
         controller (which repeats the test and redesigns Gamma with scipy)."""
-        drift = ((x[:, :N_REG] - self.x_lin).abs() / self.scale).amax(-1)
-        due = torch.nonzero(drift > self.threshold * (1 - 1e-9)).flatten().tolist()
+        drift = (np.abs(x[:N_REG] - self.x_lin) / self.scale).max(0)
         changed = False
-        for i in due:  # the 1e-9 margin: the controller's own test decides at the boundary
-            before = self.sases[i].refreshes
-            self.sases[i](tuple(x[i].tolist()))
+        for i in np.flatnonzero(drift > self.threshold * (1 - 1e-9)).tolist():
+            before = self.sases[i].refreshes  # the 1e-9 margin: the controller's own test decides
+            self.sases[i](x[:, i].tolist())
             changed |= self.sases[i].refreshes != before
         if changed:
             self._stack()
         return self.law(x)
 
 
-def _check(t: float, x: torch.Tensor, V: torch.Tensor, cfg: SimConfig):
-    """The single simulator's envelope checks, per flight."""
-    bad = ~torch.isfinite(x).all(-1)
-    bad |= (x[:, 3].abs() > cfg.max_attitude) | (x[:, 4].abs() > cfg.max_attitude)
-    if V is not None:
-        bad |= (V < cfg.airspeed_range[0]) | (V > cfg.airspeed_range[1])
-    if bool(bad.any()):
-        i = int(torch.nonzero(bad)[0, 0])
+def _check(t: float, x: np.ndarray, V, cfg: SimConfig, first: int):
+    """The single simulator's envelope checks, per flight (first: the chunk's first flight)."""
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(x).all(0)
+        bad |= (np.abs(x[3]) > cfg.max_attitude) | (np.abs(x[4]) > cfg.max_attitude)
+        if V is not None:
+            bad |= (V < cfg.airspeed_range[0]) | (V > cfg.airspeed_range[1])
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
         raise EnvelopeError(
-            f"flight {i} of the batch left the envelope at t = {t:.3f} s "
+            f"flight {first + i} of the batch left the envelope at t = {t:.3f} s "
             f"(non-finite state, attitude beyond +-{math.degrees(cfg.max_attitude):.0f} deg or "
-            f"airspeed outside {list(cfg.airspeed_range)} m/s): state {x[i].tolist()}"
+            f"airspeed outside {list(cfg.airspeed_range)} m/s): state {x[:, i].tolist()}"
         )
+
+
+def _rhs(model: VehicleModel):
+    """f(x (12, B), u (4, B), w (3, B)) -> (x_dot (12, B), accel (3, B), aux (6, B))."""
+    if type(model) is VehicleModel and type(model.loads) is AnalyticLoads:
+        kernel = AnalyticRHS(model.params, arrays=True).evaluate
+
+        def analytic(x, u, w):
+            xdot, acc, aux = kernel(x, u, w)
+            return np.stack(xdot), np.stack(acc), np.stack(aux)
+
+        return analytic
+
+    def generic(x, u, w):
+        xdot, acc, aux = model.evaluate(
+            *(torch.as_tensor(np.ascontiguousarray(a.T)) for a in (x, u, w))
+        )
+        return xdot.numpy().T, acc.numpy().T, torch.stack([aux[a] for a in AUX]).numpy()
+
+    return generic
+
+
+def _chunk(f, sases, wh, ends, x, n_steps, cfg, first):
+    """One chunk's RK4 loop; wh (2 n_steps + 1, 3, B), ends (n_steps, 3, B), x (12, B)."""
+    dt, every = cfg.dt, cfg.log_every
+    h2, h6 = dt / 2, dt / 6
+    ctl = _Controllers(sases)
+    rows = []
+    for n in range(n_steps + 1):
+        t = n * dt
+        _check(t, x, None, cfg, first)  # before the controllers see it, as the single loop does
+        ctl.set_time(t)
+        u = ctl.step_start(x)
+        w1 = wh[2 * n]
+        k1, acc, aux = f(x, u, w1)
+        _check(t, x, aux[4], cfg, first)
+        if n % every == 0:
+            rows.append((x, k1, u, w1, acc, aux))
+        if n == n_steps:
+            break
+        wm = wh[2 * n + 1]
+        ctl.set_time(t + h2)
+        x2 = x + h2 * k1
+        k2 = f(x2, ctl.law(x2), wm)[0]
+        x3 = x + h2 * k2
+        k3 = f(x3, ctl.law(x3), wm)[0]
+        ctl.set_time(t + dt)
+        x4 = x + dt * k3
+        k4 = f(x4, ctl.law(x4), ends[n])[0]
+        x = x + h6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # (N, C, B) -> (B, N, C) per logged quantity
+    return [np.stack(c).transpose(2, 0, 1) for c in zip(*rows, strict=True)], ctl
 
 
 @without_gc
@@ -112,55 +184,48 @@ def batch_simulate(
     cfg: SimConfig,
     wind_left: np.ndarray | None = None,
     shear=None,
+    chunk: int = CHUNK,
 ) -> BatchSimResult:
     """RK4 of B closed loops at once; wind_half (B, 2 n_steps + 1, 3), x0 (B, 12), wind_left
-    (B, n_steps, 3) or None (then wind_half[:, 2::2]); one controller per flight in `sases`."""
+    (B, n_steps, 3) or None (then wind_half[:, 2::2]); one controller per flight in `sases`;
+    flights are flown `chunk` at a time."""
     if shear is not None:
         raise ConfigError("case.wind.shear", "the batched simulator has no altitude shear")
     start = time.perf_counter()
-    dt, every = cfg.dt, cfg.log_every
-    wh = torch.as_tensor(np.asarray(wind_half, dtype=float))
-    ends = wh[:, 2::2] if wind_left is None else torch.as_tensor(np.asarray(wind_left, float))
-    x = torch.as_tensor(np.asarray(x0, dtype=float)).clone()
-    if wh.shape[0] != x.shape[0] or len(sases) != x.shape[0]:
+    wh = np.asarray(wind_half, dtype=float)
+    ends = wh[:, 2::2] if wind_left is None else np.asarray(wind_left, dtype=float)
+    x0 = np.asarray(x0, dtype=float)
+    if wh.shape[0] != x0.shape[0] or len(sases) != x0.shape[0]:
         raise ConfigError("batch", "wind, initial states and controllers must have B rows each")
-    ctl = _Controllers(sases)
-    rows, aux_rows = [], []
-    for n in range(n_steps + 1):
-        t = n * dt
-        _check(t, x, None, cfg)  # before the controllers see it, as the single loop does
-        ctl.set_time(t)
-        u = ctl.step_start(x)
-        w1 = wh[:, 2 * n]
-        k1, acc, aux = model.evaluate(x, u, w1)
-        _check(t, x, aux["V"], cfg)
-        if n % every == 0:
-            rows.append((x, k1, u, w1, acc))
-            aux_rows.append(torch.stack([aux[a] for a in AUX], -1))
-        if n == n_steps:
-            break
-        wm = wh[:, 2 * n + 1]
-        ctl.set_time(t + dt / 2)
-        x2 = x + dt / 2 * k1
-        k2 = model.rhs(x2, ctl.law(x2), wm)
-        x3 = x + dt / 2 * k2
-        k3 = model.rhs(x3, ctl.law(x3), wm)
-        ctl.set_time(t + dt)
-        x4 = x + dt * k3
-        k4 = model.rhs(x4, ctl.law(x4), ends[:, n])
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    cols = [torch.stack(c, 1).numpy() for c in zip(*rows, strict=True)]
-    aux_arr = torch.stack(aux_rows, 1).numpy()
+    f = _rhs(model)
+    parts, refreshes = [], []
+    for lo in range(0, x0.shape[0], max(1, int(chunk))):
+        sl = slice(lo, lo + max(1, int(chunk)))
+        cols, ctl = _chunk(
+            f,
+            sases[sl],
+            np.ascontiguousarray(wh[sl].transpose(1, 2, 0)),
+            np.ascontiguousarray(ends[sl].transpose(1, 2, 0)),
+            np.ascontiguousarray(x0[sl].T),
+            n_steps,
+            cfg,
+            lo,
+        )
+        parts.append(cols)
+        refreshes += [s.refreshes for s in ctl.sases]
+    state, state_dot, controls, wind, accel, aux = (
+        np.concatenate(c, 0) for c in zip(*parts, strict=True)
+    )
     return BatchSimResult(
-        t=np.arange(len(rows)) * dt * every,
-        state=cols[0],
-        state_dot=cols[1],
-        controls=cols[2],
-        wind=cols[3],
-        accel=cols[4],
-        aux={a: aux_arr[..., i] for i, a in enumerate(AUX)},
+        t=np.arange(state.shape[1]) * cfg.dt * cfg.log_every,
+        state=state,
+        state_dot=state_dot,
+        controls=controls,
+        wind=wind,
+        accel=accel,
+        aux={a: aux[..., i] for i, a in enumerate(AUX)},
         wall_time=time.perf_counter() - start,
-        refreshes=[s.refreshes for s in ctl.sases],
+        refreshes=refreshes,
     )
 
 
@@ -183,15 +248,51 @@ def level_ensemble(setup, n_flights: int, duration: float | None = None):
     trim = trim_level(model, case.speed, case.altitude, wind=initial_wind(case))
     sas = StabilityAugmentation(model, trim, setup.lqr)
     n_steps = round((case.duration if duration is None else duration) / sim.dt)
-    times = np.arange(2 * n_steps + 1) * (sim.dt / 2)
+    times, stride = sim.wind_times(n_steps)  # as run.prepare: the record's grid, then the stages
     wind = build_wind(case.wind, case.speed, case.altitude)
     if wind.shear is not None:
         raise ConfigError("case.wind.shear", "the batched simulator has no altitude shear")
     halves, lefts = [], []
     for i in range(n_flights):
         rng = np.random.default_rng(np.random.SeedSequence(case.seed + i).spawn(2)[0])
-        halves.append(wind.sample(times, rng))
+        halves.append(wind.sample(times, rng)[::stride])
         lefts.append(halves[-1][2::2] + left_limit_correction(wind, n_steps, sim.dt))
     sases = [copy.deepcopy(sas) for _ in range(n_flights)]
     x0 = np.tile(np.asarray(trim.state, dtype=float), (n_flights, 1))
     return model, sases, np.stack(halves), x0, n_steps, sim, np.stack(lefts)
+
+
+def fly_batch(setups, chunk: int = CHUNK) -> list:
+    """`run.fly` of each setup, the closed loops flown together by `batch_simulate`: the same
+    trims, controllers, wind and sensor-noise draws as fly(setup), flight by flight (e.g. one
+    case's Monte-Carlo seeds).  The setups must share vehicle, simulator config and duration,
+    and be level flights without altitude shear (ConfigError otherwise)."""
+    from .run import finish, prepare
+
+    setups = list(setups)
+    if not setups:
+        return []
+    first = setups[0]
+    for s in setups:
+        if s.plan is not None:
+            raise ConfigError("case.plan", "the batched simulator flies level cases only")
+        if s.params != first.params or s.sim != first.sim or s.case.duration != first.case.duration:
+            raise ConfigError(
+                "batch", "flights of one batch need the same vehicle, sim config and duration"
+            )
+    inputs = [prepare(s) for s in setups]
+    if any(i.shear is not None for i in inputs):
+        raise ConfigError("case.wind.shear", "the batched simulator has no altitude shear")
+    res = batch_simulate(
+        inputs[0].model,
+        [i.sas for i in inputs],
+        np.stack([i.wind_half for i in inputs]),
+        np.stack([np.asarray(i.trim.state, dtype=float) for i in inputs]),
+        inputs[0].n_steps,
+        first.sim,
+        wind_left=np.stack([i.wind_left for i in inputs]),
+        chunk=chunk,
+    )
+    return [
+        finish(s, i, res.flight(b)) for b, (s, i) in enumerate(zip(setups, inputs, strict=True))
+    ]

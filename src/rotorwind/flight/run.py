@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
 import platform
 from dataclasses import dataclass
 
@@ -173,8 +175,36 @@ def prepare(setup: Setup) -> FlightInputs:
     return FlightInputs(model, trim, sas, ref, wind_half, wind_left, shear, n_steps, sensor_rng)
 
 
+# Flights flown elsewhere (the batched simulator) for setups that fly() would fly: the setup's
+# config (Setup.raw) -> Flight, filled by `preflown` for the length of a block.
+_PREFLOWN: dict = {}
+
+
+def _setup_key(setup: Setup) -> str:
+    return json.dumps(setup.raw, sort_keys=True, default=str)
+
+
+@contextlib.contextmanager
+def preflown(pairs):
+    """Within the block, fly(setup) returns the given flight of each (setup, flight) pair
+    instead of flying it again (e.g. a case's Monte-Carlo seeds flown together by
+    `batch_simulate.fly_batch`); in this process only."""
+    keys = []
+    for setup, flight in pairs:
+        keys.append(_setup_key(setup))
+        _PREFLOWN[keys[-1]] = flight
+    try:
+        yield
+    finally:
+        for key in keys:
+            _PREFLOWN.pop(key, None)
+
+
 def fly(setup: Setup, progress: bool = True) -> Flight:
-    """Simulate the setup's case under the LQR and return the noisy flight log."""
+    """Simulate the setup's case under the LQR and return the noisy flight log (a flight given
+    to `preflown` for this setup is returned as it is)."""
+    if _PREFLOWN and (hit := _PREFLOWN.get(_setup_key(setup))) is not None:
+        return hit
     inp = prepare(setup)
     with tqdm(
         total=inp.n_steps,
