@@ -57,12 +57,16 @@ def test_tolerance_trips_on_a_small_change(stored):
 
 
 @pytest.mark.slow
-def test_five_cases_reproduce_the_stored_values(stored, tmp_path):
+@pytest.mark.parametrize("case", [f"case{i}" for i in range(1, 6)])
+def test_five_cases_reproduce_the_stored_values(stored, case, tmp_path):
+    """One case a test (every variant), so that pytest-xdist spreads the replay over workers;
+    a case's flights and estimates do not depend on the other cases of the run."""
     from rotorwind.evaluation.evaluate import evaluate
 
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
-        cfg = compose("evaluate", overrides=stored["overrides"])
+        cfg = compose("evaluate", overrides=[*stored["overrides"], f"cases=[{case}]", "n_jobs=1"])
     got = regression_values(evaluate(cfg, tmp_path), stored["metrics"])
+    want = {v: {case: cases[case]} for v, cases in stored["values"].items()}
     tol = stored["tolerance"]
-    bad = mismatches(stored["values"], got, tol["rel"], tol["abs"])
+    bad = mismatches(want, got, tol["rel"], tol["abs"])
     assert not bad, f"{len(bad)} values moved (regenerate if intended):\n" + "\n".join(bad[:40])

@@ -6,6 +6,7 @@ defaults:
   - override /hydra/launcher: local_joblib
 
 cases: [case2, case3, case5]
+n_jobs: 1                 # the launcher runs the seeds in parallel already
 variants:                 # what a user gets: paper noise, every estimator on the measured state
   - name: realistic
     sensors: {}

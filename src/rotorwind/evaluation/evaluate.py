@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from joblib import Parallel, delayed
 from tqdm.auto import tqdm
 
 from ..atomic import write_json
@@ -117,14 +118,14 @@ class _Runs:
     """Flights and estimates shared across variants: a variant that differs from another only in
     what an estimator reads reuses the other's flights and every estimate that is the same."""
 
-    def __init__(self, cfg: dict, params, coefs):
-        self.cfg, self.params, self.coefs = cfg, params, coefs
+    def __init__(self, cfg: dict, params, coefs, cases: dict):
+        self.cfg, self.params, self.coefs, self.cases = cfg, params, coefs, cases
         self.flights, self.estimates = {}, {}
 
     def flight(self, name: str, sensors_cfg: dict):
         key = (_noise_key(sensors_cfg), name)
         if key not in self.flights:
-            case = case_config(name, self.cfg.get("seed"), self.cfg.get("duration_s"))
+            case = self.cases[name]
             setup = Setup.from_config({**self.cfg, "sensors": sensors_cfg, "case": case})
             start = time.perf_counter()
             log = fly(setup, progress=False).log
@@ -140,30 +141,37 @@ class _Runs:
         return self.estimates[key]
 
 
-def run_variant(cfg: dict, variant: dict, names, runs: _Runs, bar, out_dir: Path) -> dict:
-    """Every case of one sensor variant: fly, estimate, score (errors [m/s], wall times [s]) and
-    draw; returns the variant's results."""
+def run_case(cfg: dict, variant: dict, name: str, runs: _Runs, out_dir: Path) -> dict:
+    """One case in one sensor variant: fly, estimate, score (errors [m/s], wall times [s]) and
+    draw; returns the case's results."""
     sensors_cfg = {**cfg["sensors"], **(variant.get("sensors") or {})}
     sensors = SensorNoise.from_config(sensors_cfg)
     est_names = list(variant.get("estimators") or cfg["estimators"])
-    results = {}
-    for name in names:
-        bar.set_postfix_str(f"{variant['name']}:{name}")
-        case, log, sim_wall = runs.flight(name, sensors_cfg)
-        fkey = (_noise_key(sensors_cfg), name)
-        estimates = {
-            est: runs.estimate(fkey, estimator_config(cfg, est, case, variant), log)
-            for est in est_names
-        }
-        res = score_case(case, log, estimates, float(cfg.get("final_window_s", 5.0)))
-        res["sim_wall_time_s"] = sim_wall
-        res["bound"] = mean_wind_bound(
-            runs.coefs, runs.params, log, case["window_s"], sensors.accel_sigma
-        )
-        results[name] = res
-        case_figure(name, case, log, estimates, variant, out_dir)
-        bar.update(1)
-    return results
+    case, log, sim_wall = runs.flight(name, sensors_cfg)
+    fkey = (_noise_key(sensors_cfg), name)
+    estimates = {
+        est: runs.estimate(fkey, estimator_config(cfg, est, case, variant), log)
+        for est in est_names
+    }
+    res = score_case(case, log, estimates, float(cfg.get("final_window_s", 5.0)))
+    res["sim_wall_time_s"] = sim_wall
+    res["bound"] = mean_wind_bound(
+        runs.coefs, runs.params, log, case["window_s"], sensors.accel_sigma
+    )
+    case_figure(name, case, log, estimates, variant, out_dir)
+    return res
+
+
+def case_job(cfg: dict, variants: list, name: str, case: dict, out_dir: Path) -> dict:
+    """Every variant of one case (a joblib job: variants share the case's flights and equal
+    estimates, so a case is the unit of work); {variant name: results}."""
+    from ..tasks.common import setup_torch
+
+    setup_torch()  # one torch thread in a worker process too
+    params = VehicleParams.from_config(cfg["vehicle"])
+    coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
+    runs = _Runs(cfg, params, coefs, {name: case})
+    return {v["name"]: run_case(cfg, v, name, runs, out_dir) for v in variants}
 
 
 def case_figure(name, case, log, estimates, variant, out_dir: Path):
@@ -200,8 +208,9 @@ def evaluate(cfg, out_dir: Path) -> dict:
         raise ConfigError("cases", "give at least one case, e.g. cases=[case3]")
     variants = list(cfg.get("variants") or [{"name": "paper", "sensors": {}}])
     variants[0] = {**variants[0], "primary": True}
-    for name in names:  # fail on a bad case name before anything runs
-        case_config(name, cfg.get("seed"), cfg.get("duration_s"))
+    # resolved here, before anything runs: a bad name fails at once, and the worker processes
+    # need not see this app's Hydra search path (a user's own case folder)
+    cases = {n: case_config(n, cfg.get("seed"), cfg.get("duration_s")) for n in names}
     cfg["estimators"] = list(cfg.get("estimators") or ["vt", "ekf"])
     for variant in variants:  # and on an estimator without a config
         for est in list(variant.get("estimators") or cfg["estimators"]):
@@ -210,9 +219,11 @@ def evaluate(cfg, out_dir: Path) -> dict:
                     "estimators", f"{est!r} has no config: add `estimator@{est}: ...` to defaults"
                 )
     cfg["final_window_s"] = number(cfg, "final_window_s", lo=0.0, strict_lo=True)
-    params = VehicleParams.from_config(cfg["vehicle"])
-    coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
-    runs = _Runs(cfg, params, coefs)
+    n_jobs = int(number(cfg, "n_jobs", lo=1))
+    params = VehicleParams.from_config(cfg["vehicle"])  # a bad vehicle or checkpoint fails here,
+    coefficient_set(
+        cfg.get("coefficients", "networks"), params, cfg.get("checkpoints")
+    )  # not in a worker
     start = time.perf_counter()
     out = {
         "seed": cfg.get("seed"),
@@ -220,15 +231,20 @@ def evaluate(cfg, out_dir: Path) -> dict:
         "versions": versions(),
         "variants": {},
     }
-    with tqdm(total=len(names) * len(variants), desc="evaluate", unit="case") as bar:
-        for variant in variants:
-            cases = run_variant(cfg, variant, names, runs, bar, out_dir)
-            out["variants"][variant["name"]] = {
-                "sensors": variant.get("sensors") or {},
-                "estimator_overrides": variant.get("estimator_overrides") or {},
-                "noise_free": noise_free({**cfg["sensors"], **(variant.get("sensors") or {})}),
-                "cases": cases,
-            }
+    by_case = {}
+    jobs = (delayed(case_job)(cfg, variants, n, c, out_dir) for n, c in cases.items())
+    runner = Parallel(n_jobs=min(n_jobs, len(cases)), return_as="generator")
+    with tqdm(total=len(names), desc="evaluate", unit="case") as bar:
+        for name, res in zip(cases, runner(jobs), strict=True):
+            by_case[name] = res
+            bar.update(1)
+    for variant in variants:
+        out["variants"][variant["name"]] = {
+            "sensors": variant.get("sensors") or {},
+            "estimator_overrides": variant.get("estimator_overrides") or {},
+            "noise_free": noise_free({**cfg["sensors"], **(variant.get("sensors") or {})}),
+            "cases": {n: by_case[n][variant["name"]] for n in names},
+        }
     out["primary_variant"] = variants[0]["name"]
     out["cases"] = out["variants"][variants[0]["name"]]["cases"]
     out["checks"] = {
