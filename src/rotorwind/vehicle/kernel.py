@@ -51,6 +51,18 @@ class _Arrays:
     where = staticmethod(np.where)
 
 
+class _RotorConstants:
+    """Products of the blade constants (BladeConstants, rotor.py) and the twist tw in the
+    coaxial polynomials; names say the product (AB2_4 = A B2 / 4, AB4_tw2 = 2 A B4 tw)."""
+
+    def __init__(self, k, tw: float):
+        A, B1, B2, B3, B4, sd2 = k.A, k.B1, k.B2, k.B3, k.B4, k.sd / 2
+        self.AB1, self.AB2, self.AB3, self.AB4 = A * B1, A * B2, A * B3, A * B4
+        self.AB2_2, self.AB2_4, self.AB3_2 = 2 * A * B2, A * B2 / 4, 2 * A * B3
+        self.AB2_tw, self.AB4_tw, self.AB4_tw2 = A * B2 * tw, A * B4 * tw, 2 * A * B4 * tw
+        self.B2sd2, self.B2sd2_2, self.B4sd2_2 = B2 * sd2, 2 * B2 * sd2, 2 * B4 * sd2
+
+
 class AnalyticRHS:
     """x_dot, specific force and aux of the analytic vehicle, on floats or (B,) arrays."""
 
@@ -62,9 +74,9 @@ class AnalyticRHS:
         vt = rp.tip_speed
         self.vt, self.omega = vt, rp.omega
         self.floor, self.iterations = rp.vrs_min_inflow, rp.newton_iterations
-        self.twist, self.hub = rp.twist, (rp.hub_z_upper, rp.hub_z_lower)
-        self.B1, self.B2, self.B3, self.B4, self.A = k.B1, k.B2, k.B3, k.B4, k.A
-        self.sd2 = k.sd / 2
+        self.k = _RotorConstants(k, rp.twist)
+        self.hub_sum = (rp.hub_z_upper + rp.hub_z_lower) / 2
+        self.hub_diff = (rp.hub_z_upper - rp.hub_z_lower) / 2
         self.fscale = P.rho * rp.disc_area * vt * vt
         self.mscale = self.fscale * rp.radius
         S, D = P.area, P.diameter
@@ -142,113 +154,76 @@ class AnalyticRHS:
 
     # ------------------------------------------------------------------ loads
 
-    def _blade(self, c, th0, th1c, th1s, s):
-        """(CT, CH, CY, CL, CM, CQ) of one rotor (blade_coefficients, rotor.py) from the
-        rotors' common terms c."""
-        B1, B2, B3, B4, A = self.B1, self.B2, self.B3, self.B4, self.A
-        mux, muy, lam, pb, qb, mux2, muy2, mu2, thtw, sd2, a1 = c
-        tw = th0 * B3 + thtw * B4
-        mxmy = mux * muy
-        CT = (
-            A
-            * (
-                th0 * (B3 + mu2 * B1 / 2)
-                + a1
-                + B2 * (mux * th1s + s * muy * th1c)
-                + (B2 / 2) * s * (mux * pb + muy * qb)
-            )
-            - A * B2 * lam
-        )
-        CL = -A * (
-            s * (th1s * (B4 / 2 + (3 * mux2 + muy2) * B2 / 8) + mux * tw - mux * lam * B2 / 2)
-            + th1c * mxmy * B2 / 4
-            + pb * B4 / 2
-        )
-        CM = -A * (
-            th1c * (B4 / 2 + (mux2 + 3 * muy2) * B2 / 8)
-            + s * mxmy * th1s * B2 / 4
-            + s * muy * (tw - lam * B2 / 2)
-            + qb * B4 / 2
-        )
-        CH = sd2 * mux * B2 + A * (
-            th0 * (mux * lam * B1 / 2 - s * pb * B3 / 2)
-            + thtw * (mux * lam * B2 / 2 - s * pb * B4 / 2)
-            + th1s * (lam * B2 / 2 - (B2 / 8) * s * (3 * mux * pb + muy * qb))
-            - th1c * (B2 / 8) * (mux * qb + muy * pb)
-            + s * pb * lam * B2
-        )
-        CY = -sd2 * muy * B2 + A * (
-            th0 * (s * qb * B3 / 2 - muy * lam * B1 / 2)
-            + thtw * (s * qb * B4 / 2 - muy * lam * B2 / 2)
-            + th1c * ((B2 / 8) * (mux * pb + 3 * muy * qb) - s * lam * B2 / 2)
-            + s * th1s * (B2 / 8) * (mux * qb + muy * pb)
-            - s * qb * lam * B2
-        )
-        CQ = sd2 * (B4 + mu2 * B2 / 2) + A * (
-            tw * (lam - s * (mux * pb + muy * qb) / 2)
-            + th1s * (mux * lam * B2 / 2 - s * pb * B4 / 2)
-            + th1c * (s * muy * lam * B2 / 2 - qb * B4 / 2)
-            - lam * lam * B2
-            - (pb * pb + qb * qb) * B4 / 2
-        )
-        return CT, CH, CY, CL, CM, CQ
-
-    def _c0(self, mux, muy, pb, qb, mu2, th0, thtw, th1c, th1s, s):
-        """thrust_at_zero_inflow (rotor.py)."""
-        B1, B2, B3, B4 = self.B1, self.B2, self.B3, self.B4
-        return self.A * (
-            th0 * (B3 + mu2 * B1 / 2)
-            + thtw * (B4 + mu2 * B2 / 2)
-            + B2 * (mux * th1s + s * muy * th1c)
-            + (B2 / 2) * s * (mux * pb + muy * qb)
-        )
-
     def _rotors(self, ur, vr, wr, p, q, dA, dB, dC, dP):
-        """coaxial_loads (rotor.py): (X, Y, Z, L, M, N), v_R [m/s], power [W]."""
-        vt, tw = self.vt, self.twist
+        """coaxial_loads (rotor.py): (X, Y, Z, L, M, N), v_R [m/s], power [W].
+
+        Only sums and differences of the two rotors' blade_coefficients enter the loads, and
+        with th0 = dC +- dP, th1c = -dB, th1s = -+dA, s = +-1 they are short polynomials
+        (expanded with sympy, regrouped by hand): sT, sH, ... = upper + lower, dH, dY, dQ =
+        upper - lower.  ~100 operations for both rotors, against ~300 for two evaluations.
+        """
+        k = self.k
+        vt = self.vt
         mux, muy, muz = ur / vt, vr / vt, wr / vt
         pb, qb = p / self.omega, q / self.omega
         mux2, muy2 = mux * mux, muy * muy
         mu2 = mux2 + muy2
-        up, lo = (dC + dP, -dB, -dA, 1.0), (dC - dP, -dB, dA, -1.0)
-        c0 = self._c0(mux, muy, pb, qb, mu2, up[0], tw, *up[1:]) + self._c0(
-            mux, muy, pb, qb, mu2, lo[0], tw, *lo[1:]
-        )
-        c1 = 2 * self.A * self.B2
+        e1 = k.AB1 * dC + k.AB2_tw  # recurs in the thrust and the H force
+        c0 = e1 * mu2 + k.AB3_2 * dC + k.AB4_tw2  # thrust of both rotors at zero inflow
         solve = self._inflow_arrays if self.arrays else self._inflow
-        li = solve(c0 + c1 * muz, c1, mu2, muz)
+        li = solve(c0 + k.AB2_2 * muz, k.AB2_2, mu2, muz)
         lam = li - muz
-        common = (
-            mux,
-            muy,
-            lam,
-            pb,
-            qb,
-            mux2,
-            muy2,
-            mu2,
-            tw,
-            self.sd2,
-            tw * (self.B4 + mu2 * self.B2 / 2),
+        pdA, pdB, qdA, qdB = pb * dA, pb * dB, qb * dA, qb * dB
+        g = mux * pb + muy * qb
+        e3 = k.AB3 * dC + k.AB4_tw
+        mxy2 = 2 * mux * muy
+        sT = c0 - k.AB2_2 * lam
+        sH = (
+            lam * mux * e1
+            + k.AB2_4 * (3 * mux * pdA + mux * qdB + muy * pdB + muy * qdA)
+            + k.B2sd2_2 * mux
+            - k.AB3 * pb * dP
         )
+        sY = (
+            k.AB3 * qb * dP
+            - lam * muy * e1
+            - k.AB2_4 * (mux * pdB + mux * qdA + muy * pdA + 3 * muy * qdB)
+            - k.B2sd2_2 * muy
+        )
+        sL = (
+            k.AB2_4 * (3 * mux2 * dA + mxy2 * dB + muy2 * dA)
+            - k.AB3_2 * mux * dP
+            + k.AB4 * (dA - pb)
+        )
+        sM = (
+            k.AB2_4 * (mux2 * dB + mxy2 * dA + 3 * muy2 * dB)
+            - k.AB3_2 * muy * dP
+            + k.AB4 * (dB - qb)
+        )
+        sQ = (
+            k.B2sd2 * mu2
+            - k.AB3 * dP * g
+            - k.AB2_2 * lam * lam
+            + lam * (k.AB3_2 * dC + k.AB4_tw2)
+            + k.AB4 * (pb * (dA - pb) + qb * (dB - qb))
+            + k.B4sd2_2
+        )
+        dH = lam * (k.AB1 * mux * dP + k.AB2_2 * pb - k.AB2 * dA) - pb * e3
+        dY = qb * e3 - lam * (k.AB1 * muy * dP + k.AB2_2 * qb - k.AB2 * dB)
+        dQ = k.AB3_2 * lam * dP - k.AB2 * lam * (mux * dA + muy * dB) - e3 * g
         fs, ms = self.fscale, self.mscale
-        (Tu, Hu, Yu, Lu, Mu, Qu), (Tl, Hl, Yl, Ll, Ml, Ql) = (
-            self._blade(common, *up),
-            self._blade(common, *lo),
-        )
-        hu, hl = self.hub
-        fxu, fxl, fyu, fyl = -Hu * fs, -Hl * fs, Yu * fs, Yl * fs
+        hs, hd = self.hub_sum, self.hub_diff  # (hu + hl) / 2, (hu - hl) / 2
         return (
             (
-                fxu + fxl,
-                fyu + fyl,
-                -Tu * fs - Tl * fs,
-                (Lu * ms - hu * fyu) + (Ll * ms - hl * fyl),
-                (Mu * ms + hu * fxu) + (Ml * ms + hl * fxl),
-                Qu * ms - Ql * ms,
+                -sH * fs,
+                sY * fs,
+                -sT * fs,
+                sL * ms - fs * (hs * sY + hd * dY),  # hub offsets: r x F of each rotor
+                sM * ms - fs * (hs * sH + hd * dH),
+                dQ * ms,  # the rotors' reactions yaw by +s Q each
             ),
             li * vt,
-            (Qu + Ql) * ms * self.omega,
+            sQ * ms * self.omega,
         )
 
     def evaluate(self, x, u, w):
