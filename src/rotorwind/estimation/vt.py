@@ -44,6 +44,12 @@ from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian
 
 COSTATES = ("literal", "leaky", "algebraic")
+# Sweeps after which a window sample's linearisation is taken afresh at its trajectory (the
+# parallel solver; speed only).  Measured on case 3 (50 s, 5001 samples, window over the
+# flight): () 14 sweeps (13.5 evaluations a sample), (1,) 7 sweeps (7.0 evaluations, 1.0
+# linearisation a sample), (1, 2) 7 sweeps (2.0 linearisations); with an 800-sample window
+# 85 / 50 / 47 sweeps; the old solver (J at entry only, 800 samples) 61 sweeps.
+RELINEARISE_AT = (1,)
 METRICS = ("gradient", "gauss_newton")
 SOLVERS = ("sequential", "parallel", "auto")
 MISSING_TRUE_STATE = ("measured", "error")
@@ -58,7 +64,7 @@ class VTConfig:
     algebraic_gain: float = 0.01  # (m s)/(m/s^2)..., lam = c G for the algebraic form
     solver: str = "auto"
     auto_batch: int = 8  # "auto": parallel below this many flights, sequential from it
-    window: int = 800  # samples in the parallel solver's sliding window
+    window: int = 5001  # samples in the parallel solver's sliding window (conf: window_samples)
     tol: float = 1e-11  # m/s, sweep convergence on w
     use_true_state: bool = True  # paper: all states observable exactly for the VT
     missing_true_state: str = "measured"  # log without truth: "measured" (logged) | "error"
@@ -150,12 +156,14 @@ def _recursion_one(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
 
 
 class _Window:
-    """The parallel solver's sliding window: trajectory w_bar (B, L, 3) and linearisation
-    M (B, L, 3, 3) of the L samples from the first uncommitted one."""
+    """The parallel solver's sliding window: trajectory w_bar (B, L, 3), linearisation
+    M (B, L, 3, 3) and age (L,) (sweeps each sample has been through) of the L samples from
+    the first uncommitted one.  Samples enter at the tail, so ages never increase along it."""
 
     def __init__(self, B: int):
         self.w_bar = np.zeros((B, 0, 3))
         self.M = np.zeros((B, 0, 3, 3))
+        self.age = np.zeros(0, dtype=int)
 
     @property
     def length(self) -> int:
@@ -164,9 +172,15 @@ class _Window:
     def extend(self, w_bar, M):
         self.w_bar = np.concatenate([self.w_bar, w_bar], 1)
         self.M = np.concatenate([self.M, M], 1)
+        self.age = np.concatenate([self.age, np.zeros(w_bar.shape[1], dtype=int)])
 
     def drop(self, k: int):
-        self.w_bar, self.M = self.w_bar[:, k:], self.M[:, k:]
+        self.w_bar, self.M, self.age = self.w_bar[:, k:], self.M[:, k:], self.age[k:]
+
+    def relinearised(self, age: int) -> tuple[int, int]:
+        """[i0, i1): the window samples of this age (contiguous, ages fall along the window)."""
+        i0 = int(np.searchsorted(-self.age, -age, side="left"))
+        return i0, int(np.searchsorted(-self.age, -age, side="right"))
 
 
 class VariationalEstimator:
@@ -197,25 +211,25 @@ class VariationalEstimator:
         return G.detach(), M, resid
 
     def _preconditioner(self, x, u):
-        """(K0^-1 for the gauss_newton metric) K0 = J0^T R^-1 J0 with J0 = dg/dw at zero wind:
-        a function of the data alone, so both solvers use the same metric (None: gradient)."""
+        """(K0^-1 for the gauss_newton metric, M0 = -K0) with K0 = J0^T R^-1 J0, J0 = dg/dw at
+        zero wind: a function of the data alone, so both solvers use the same metric (None,
+        None: the gradient metric, which needs neither)."""
         if self.cfg.metric != "gauss_newton":
-            return None
+            return None, None
         _, J = wind_jacobian(self.model, x, u, torch.zeros(*x.shape[:-1], 3, dtype=x.dtype))
-        return torch.linalg.inv(self.r_inv * J.transpose(-1, -2) @ J)
+        K0 = self.r_inv * J.transpose(-1, -2) @ J
+        return torch.linalg.inv(K0), -K0
 
     def _preconditioner_chunked(self, x, u, samples: int = 100_000):
         """`_preconditioner` over (B, N) inputs in chunks of time, to bound memory."""
         if self.cfg.metric != "gauss_newton":
-            return None
+            return None, None
         step = max(1, samples // x.shape[0])
-        return torch.cat(
-            [
-                self._preconditioner(x[:, i : i + step], u[:, i : i + step])
-                for i in range(0, x.shape[1], step)
-            ],
-            1,
-        )
+        parts = [
+            self._preconditioner(x[:, i : i + step], u[:, i : i + step])
+            for i in range(0, x.shape[1], step)
+        ]
+        return tuple(torch.cat(p, 1) for p in zip(*parts, strict=True))
 
     def _forcing(self, x, u, z, w, P, need_jacobian: bool):
         """The co-state's forcing F and its linearisation dF/dw (None unless asked).
@@ -234,8 +248,11 @@ class VariationalEstimator:
         if P is None:
             return G.numpy(), None if M is None else M.numpy(), r
         F = self.cfg.gauss_newton_gain * (P @ G.unsqueeze(-1)).squeeze(-1)
-        dF = None if M is None else (self.cfg.gauss_newton_gain * (P @ M)).numpy()
-        return F.numpy(), dF, r
+        return F.numpy(), None if M is None else self._metric_linear(P, M), r
+
+    def _metric_linear(self, P, M):
+        """dF/dw of the gauss_newton forcing from M = -J^T R^-1 J: kappa K0^-1 M (numpy)."""
+        return (self.cfg.gauss_newton_gain * (P @ M)).numpy()
 
     # -- solvers -------------------------------------------------------------------------------
     def _sequential(self, b: Batch, x, u, z):
@@ -246,7 +263,7 @@ class VariationalEstimator:
         out = np.zeros((B, N, 3))
         rnorm = np.zeros((B, N))
         valid = b.valid.numpy()
-        P_all = self._preconditioner_chunked(x, u)  # data-only: one batched pass, not per step
+        P_all = self._preconditioner_chunked(x, u)[0]  # data-only: one batched pass, not per step
         for n in range(N):
             out[:, n] = w
             P = None if P_all is None else P_all[:, n]
@@ -265,10 +282,13 @@ class VariationalEstimator:
         [n0, n0 + W) in one batched call and runs the 3-D recursion with it linearised.  The
         leading samples whose estimate no longer changes (< tol, every flight) are committed
         with the co-state they end with, and the window slides on by as many; samples that
-        enter it start from the last estimate, and their linearisation (J at that first
-        trajectory) is taken once, when they enter.  The sweeps converge front first, ~85
-        samples per sweep on case 3: sliding, the window re-evaluates ~7 times per sample what
-        fixed windows of the same length re-evaluated ~10 times.
+        enter it start from the last estimate.  Their linearisation is taken twice: when they
+        enter (the zero-wind one the gauss_newton metric has already, else J at the guess) and
+        once more at the trajectory of their first sweep, which is within a few cm/s of the
+        solution (`RELINEARISE_AT`).  With that near-Newton linearisation the whole window
+        converges together, by ~2 decades a sweep, so the window spans the flight by default:
+        ~7 sweeps for case 3 (50 s) where the entry linearisation alone converged front first,
+        ~85 samples a sweep, in ~60.
         """
         B, N = b.valid.shape
         rho, beta = self.cfg.recursion(b.dt)
@@ -276,15 +296,18 @@ class VariationalEstimator:
         lam, w = np.zeros((B, 3)), np.zeros((B, 3))
         out, rnorm = np.zeros((B, N, 3)), np.zeros((B, N))
         valid = b.valid.numpy()[..., None]
-        P = self._preconditioner_chunked(x, u)  # data only: once for the flight
+        P, M0 = self._preconditioner_chunked(x, u)  # data only: once for the flight
+        dF0 = None if P is None else self._metric_linear(P, M0)
         win = _Window(B)
-        n0, sweeps, evals = 0, 0, 0
+        n0, sweeps, evals, lin = 0, 0, 0, 0
         while n0 < N:
-            # Refill the window only when it has shrunk to half: new samples cost a Jacobian
-            # call of their own, worth it for hundreds of samples, not for a few.
+            # Refill the window only when it has shrunk to half: each refill is a model call of
+            # its own (and a relinearisation next sweep), worth it for many samples, not few.
             n1 = min(n0 + (W if win.length <= W // 2 else win.length), N)
-            G, r = self._sweep_forcing(win, x, u, z, P, n0, n1, w)
-            evals += n1 - n0
+            if n0 + win.length < n1:
+                self._enter(win, n0 + win.length, n1, w, dF0)
+            G, r, n_lin = self._sweep_forcing(win, x, u, z, P, n0)
+            evals, lin = evals + n1 - n0, lin + n_lin
             traj, lams, w_end = self._recursion(
                 G, win.M, win.w_bar, valid[:, n0:n1], lam, w, rho, beta, dt, a_max
             )
@@ -296,37 +319,55 @@ class VariationalEstimator:
             # sequential recursion).  A non-finite sample is caught after the solve.
             k = max(1, int(over[0]) if over.size else n1 - n0)
             win.w_bar = traj
+            win.age += 1
             out[:, n0 : n0 + k] = traj[:, :k]
             rnorm[:, n0 : n0 + k] = r[:, :k].norm(dim=-1).numpy()
             lam = lams[:, k - 1]
             w = traj[:, k] if k < n1 - n0 else w_end
             win.drop(k)
             n0 += k
-        return out, rnorm, {"sweeps": sweeps, "evaluations_per_sample": evals / max(N, 1)}
+        return (
+            out,
+            rnorm,
+            {
+                "sweeps": sweeps,
+                "evaluations_per_sample": evals / max(N, 1),
+                "linearisations_per_sample": lin / max(N, 1),
+            },
+        )
 
-    def _sweep_forcing(self, win, x, u, z, P, n0, n1, w):
-        """Forcing over [n0, n1) at the window's trajectory; samples new to the window get
-        the last estimate as their guess and their linearisation there."""
-        have = win.length
+    def _enter(self, win, m0, m1, w, dF0):
+        """Samples [m0, m1) join the window at the last estimate, with the zero-wind
+        linearisation where there is one (else a placeholder: J is taken at their first
+        sweep, `RELINEARISE_AT` then holds age 0)."""
+        last = win.w_bar[:, -1] if win.length else w
+        guess = np.repeat(last[:, None], m1 - m0, axis=1)
+        M = np.zeros(guess.shape + (3,)) if dF0 is None else dF0[:, m0:m1]
+        win.extend(guess, M)
+
+    def _sweep_forcing(self, win, x, u, z, P, n0):
+        """Forcing over the window at its trajectory, and the linearisation dF/dw taken
+        afresh for the samples at an age in `RELINEARISE_AT` (contiguous: one call for them,
+        one for each side).  Returns (G (B, L, 3), residuals (B, L, 3), samples relinearised)."""
+        ages = RELINEARISE_AT if P is not None else (0, *RELINEARISE_AT)
+        i0, i1 = win.length, win.length
+        for a in ages:
+            j0, j1 = win.relinearised(a)
+            if j1 > j0:
+                i0, i1 = (j0, j1) if i1 == i0 == win.length else (min(i0, j0), max(i1, j1))
         parts_G, parts_r = [], []
-        if have:
-            sl = slice(n0, n0 + have)
+        for lo, hi, jac in ((0, i0, False), (i0, i1, True), (i1, win.length, False)):
+            if hi <= lo:
+                continue
+            sl = slice(n0 + lo, n0 + hi)
             Ps = None if P is None else P[:, sl]
-            G, _, r = self._forcing(
-                x[:, sl], u[:, sl], z[:, sl], torch.from_numpy(win.w_bar), Ps, False
-            )
+            w_bar = torch.from_numpy(win.w_bar[:, lo:hi])
+            G, M, r = self._forcing(x[:, sl], u[:, sl], z[:, sl], w_bar, Ps, jac)
+            if jac:
+                win.M[:, lo:hi] = M
             parts_G.append(G)
             parts_r.append(r)
-        if n0 + have < n1:
-            sl = slice(n0 + have, n1)
-            last = win.w_bar[:, -1] if have else w
-            guess = np.repeat(last[:, None], n1 - n0 - have, axis=1)
-            Ps = None if P is None else P[:, sl]
-            G, M, r = self._forcing(x[:, sl], u[:, sl], z[:, sl], torch.from_numpy(guess), Ps, True)
-            win.extend(guess, M)
-            parts_G.append(G)
-            parts_r.append(r)
-        return np.concatenate(parts_G, 1), torch.cat(parts_r, 1)
+        return np.concatenate(parts_G, 1), torch.cat(parts_r, 1), i1 - i0
 
     @staticmethod
     def _recursion(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
