@@ -25,6 +25,7 @@ tuning:
   shrink: 0.5             # span factor per pass; assumed
 linearisation_chunk_samples: 20000  # samples per batched torch linearisation call; assumed (memory only: ~0.1 GB per call)
 linearisation_passes: 3   # passes, each linearised at the previous pass's causal estimate (the first at w = 0); measured on dev flights: max change 1.4 / 0.03 / 8e-5 m/s per pass
+tuned_passes: 1           # passes at whose linearisation the likelihood (re)chooses the wind model (1: once, at w = 0); measured on case-5-like dev flights: 2 moved the 2-sigma coverage by <= 0.05 and rmse by < 1 %, so not worth its second search
 initial_wind_sigma_mps: 3.0         # m/s, prior std of the initial (mean) wind; assumed (a few m/s: the cases' winds are 0-2 m/s)
 initial_wind_rate_sigma_mps2: 1.0   # m/s^2, prior std of the initial wind slope (integrated_random_walk); assumed (a_MAX of the VT, paper)
 airspeed_floor_mps: 5.0   # m/s, floor of the airspeed that sets the Dryden time scale; as the simulator's frozen-turbulence floor (flight/wind.py)

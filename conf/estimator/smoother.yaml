@@ -24,6 +24,13 @@ tuning:
   shrink: 0.5             # span factor per pass; assumed
 linearisation_chunk_samples: 20000  # samples per batched torch linearisation call; assumed (memory only: ~0.1 GB per call)
 linearisation_passes: 3   # passes linearised at the previous pass's wind (Gauss-Newton); measured on dev flights: max change 1.4 / 0.03 / 8e-5 m/s per pass
+tuned_passes: 1           # passes at whose linearisation the likelihood (re)chooses the wind model (1: once, at w = 0); measured on case-5-like dev flights: 2 moved the 2-sigma coverage by <= 0.05 and rmse by < 1 %, so not worth its second search
 initial_wind_sigma_mps: 3.0         # m/s, prior std of the initial (mean) wind; assumed (a few m/s: the cases' winds are 0-2 m/s)
 initial_wind_rate_sigma_mps2: 1.0   # m/s^2, prior std of the initial wind slope (integrated_random_walk); assumed (a_MAX of the VT, paper)
 airspeed_floor_mps: 5.0   # m/s, floor of the airspeed that sets the Dryden time scale; as the simulator's frozen-turbulence floor (flight/wind.py)
+joint:                    # stage 2: the wind smoothed together with the body states u..r (smoother.py), linearised at the previous pass
+  passes: 2               # Gauss-Newton passes of the state-and-wind smoother (0: off, the wind-only smoother alone); assumed
+  velocity_sigma: 0.001   # m/s^2/sqrt(s), model-error noise of the velocity equations; tuned on the tuning set (docs/tuning.md, "smoother joint stage": grid 0.001/0.00316/0.01, J 0.1223 m/s against 0.1325 without the stage)
+  angle_sigma: 1.0e-4     # rad/s/sqrt(s), of the Euler-angle kinematics (exact but for the Euler step); assumed
+  rate_sigma: 0.00316     # rad/s^2/sqrt(s), model-error noise of the moment equations; tuned on the tuning set (same grid 0.001/0.00316/0.01; flat: 0.1223-0.1233 m/s)
+  prior_factor: 10.0      # -, prior std of the initial body states in units of their sensor std; assumed (broad: the first measurement sets them)

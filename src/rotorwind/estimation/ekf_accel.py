@@ -38,6 +38,38 @@ from .wind_process import MODELS, Prior, discretise, parameter_names
 
 
 @dataclass(frozen=True)
+class JointConfig:
+    """The smoother's state-and-wind stage: passes (0: off); model-error noise of the velocity
+    [m/s^2/sqrt(s)], angle [rad/s/sqrt(s)] and rate [rad/s^2/sqrt(s)] equations; the prior std
+    of the initial body states in units of their sensor std."""
+
+    passes: int = 2
+    velocity_sigma: float = 0.003
+    angle_sigma: float = 1.0e-4
+    rate_sigma: float = 0.003
+    prior_factor: float = 10.0
+
+    @property
+    def process_sigma(self) -> tuple:
+        """Per smoothed state (u v w, phi theta psi, p q r)."""
+        return (self.velocity_sigma,) * 3 + (self.angle_sigma,) * 3 + (self.rate_sigma,) * 3
+
+    @classmethod
+    def from_config(cls, cfg, prefix: str = "estimator.joint.") -> JointConfig:
+        """Validated JointConfig from the `joint` block; ConfigError names a bad key."""
+        cfg = config.to_plain(cfg)
+        if not isinstance(cfg, dict):
+            raise ConfigError(prefix.rstrip("."), f"expected a mapping, got {cfg!r}")
+        return cls(
+            passes=int(config.number(cfg, "passes", prefix, lo=0)),
+            **{
+                k: config.positive(cfg, k, prefix)
+                for k in ("velocity_sigma", "angle_sigma", "rate_sigma", "prior_factor")
+            },
+        )
+
+
+@dataclass(frozen=True)
 class AccelFilterConfig:
     state_sigma: tuple  # 12 sensor stds of the measured state (Sigma_x = diag sigma^2)
     accel_sigma: float = 0.05  # m/s^2
@@ -47,9 +79,11 @@ class AccelFilterConfig:
     tune: bool = True
     tuning: TuningConfig = field(default_factory=TuningConfig)
     passes: int = 3
+    tuned_passes: int = 1  # passes whose linearisation the likelihood (re)chooses the model at
     prior: Prior = field(default_factory=Prior)
     airspeed_floor: float = 5.0  # m/s
     chunk: int = 20000  # samples per batched linearisation call (memory)
+    joint: JointConfig | None = None  # smoother only: the state-and-wind stage (smoother.py)
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> AccelFilterConfig:
@@ -91,13 +125,22 @@ class AccelFilterConfig:
             tune=tune_on,
             tuning=TuningConfig.from_config(tcfg, prefix + "tuning."),
             passes=int(config.number(cfg, "linearisation_passes", prefix, lo=1)),
+            tuned_passes=int(config.number(cfg, "tuned_passes", prefix, lo=1))
+            if "tuned_passes" in cfg
+            else 1,
             prior=Prior(
                 config.positive(cfg, "initial_wind_sigma_mps", prefix),
                 config.positive(cfg, "initial_wind_rate_sigma_mps2", prefix),
             ),
             airspeed_floor=config.positive(cfg, "airspeed_floor_mps", prefix),
             chunk=int(config.number(cfg, "linearisation_chunk_samples", prefix, lo=1)),
+            joint=_joint(cfg, prefix),
         )
+
+
+def _joint(cfg: dict, prefix: str) -> JointConfig | None:
+    """The smoother's `joint` block (absent: no state-and-wind stage, as for ekf_accel)."""
+    return JointConfig.from_config(cfg["joint"], prefix + "joint.") if "joint" in cfg else None
 
 
 def linearise(model, x, u, w, chunk: int = 20000):
@@ -183,7 +226,7 @@ class AccelKalmanFilter:
         changes, table, chosen = [], None, None
         for p in range(cfg.passes):
             lin = linearise(self.model, xt, ut, torch.as_tensor(w_bar), cfg.chunk)
-            if p == 0:
+            if p < cfg.tuned_passes:  # (re)choose at this pass's linearisation
                 V = airspeed(x, w_bar, ok, cfg.airspeed_floor)
                 chosen = self._choose(lin, z, w_bar, ok, dt, V)
                 model, theta, table = chosen

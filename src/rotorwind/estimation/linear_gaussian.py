@@ -233,3 +233,144 @@ def wind_moments(model: Discrete, x: np.ndarray, P: np.ndarray, cand: int = 0):
     """Wind (M, 3) and its covariance (M, 3, 3) of candidate `cand` from states x, P."""
     C = model.C[cand]
     return x[:, cand] @ C.T, C @ P[:, cand] @ C.T
+
+
+@dataclass
+class TimeVarying:
+    """A time-varying linear Gaussian model of N steps (one candidate):
+
+        s_n+1 = F_n s_n + b_n + e_n,  e_n ~ N(0, Q_n);   y_n = H_n s_n + v_n,  v_n ~ N(0, R_n);
+        s_0 ~ N(m0, P0);  ok (N,) bool: steps whose measurement is used.
+
+    F (N, n, n), b (N, n), Q (N, n, n), H (N, d, n), R (N, d, d), y (N, d); step N-1's F, b, Q
+    are not used.  e_n and v_n are independent (a caller with correlated noises decorrelates
+    first: `decorrelate`).
+    """
+
+    F: np.ndarray
+    b: np.ndarray
+    Q: np.ndarray
+    H: np.ndarray
+    R: np.ndarray
+    y: np.ndarray
+    m0: np.ndarray
+    P0: np.ndarray
+    ok: np.ndarray
+
+
+def decorrelate(model: TimeVarying, cross: np.ndarray) -> TimeVarying:
+    """The same model with e_n independent of v_n, given cross = E[e_n v_n^T] (N, n, d).
+
+    s_n+1 = F s + b + e + K (y - H s - v) with K = cross R^-1 is the same equation (the bracket
+    is zero); its noise e - K v has covariance Q - K cross^T and is independent of v_n.
+    """
+    K = _T(np.linalg.solve(model.R, _T(cross)))  # cross R^-1 (R symmetric)
+    K = np.where(model.ok[:, None, None], K, 0.0)
+    return TimeVarying(
+        F=model.F - K @ model.H,
+        b=model.b + (K @ model.y[..., None])[..., 0],
+        Q=_sym(model.Q - K @ _T(cross)),
+        H=model.H,
+        R=model.R,
+        y=model.y,
+        m0=model.m0,
+        P0=model.P0,
+        ok=model.ok,
+    )
+
+
+def tv_filter(model: TimeVarying):
+    """Kalman filter of a time-varying model: filtered (xf, Pf), predicted (xp, Pp), each
+    (N, n[, n]), and the innovation log-likelihood (prediction-error decomposition)."""
+    N, n = model.b.shape
+    xf, Pf = np.zeros((N, n)), np.zeros((N, n, n))
+    xp, Pp = np.zeros((N, n)), np.zeros((N, n, n))
+    x, P = np.asarray(model.m0, float).copy(), np.asarray(model.P0, float).copy()
+    ll = 0.0
+    ok = model.ok.tolist()
+    for k in range(N):
+        xp[k], Pp[k] = x, P
+        if ok[k]:
+            H = model.H[k]
+            PHt = P @ H.T
+            S = H @ PHt + model.R[k]
+            cho = np.linalg.cholesky(S)
+            e = model.y[k] - H @ x
+            a = np.linalg.solve(cho, e)
+            G = np.linalg.solve(cho.T, np.linalg.solve(cho, PHt.T)).T  # P H^T S^-1
+            x = x + G @ e
+            P = P - G @ PHt.T
+            P = 0.5 * (P + P.T)
+            ll -= 0.5 * (a @ a + 2.0 * np.log(np.diag(cho)).sum() + len(e) * LOG_2PI)
+        xf[k], Pf[k] = x, P
+        x = model.F[k] @ x + model.b[k]
+        P = model.F[k] @ P @ model.F[k].T + model.Q[k]
+    return xf, Pf, xp, Pp, ll
+
+
+def tv_smoother(model: TimeVarying):
+    """Rauch-Tung-Striebel smoother of a time-varying model: xs (N, n), Ps (N, n, n), loglik."""
+    xf, Pf, xp, Pp, ll = tv_filter(model)
+    xs, Ps = xf.copy(), Pf.copy()
+    for k in range(len(xs) - 2, -1, -1):
+        G = np.linalg.solve(Pp[k + 1], model.F[k] @ Pf[k]).T  # Pf F^T Pp^-1 (Pp symmetric)
+        xs[k] = xf[k] + G @ (xs[k + 1] - xp[k + 1])
+        P = Pf[k] + G @ (Ps[k + 1] - Pp[k + 1]) @ G.T
+        Ps[k] = 0.5 * (P + P.T)
+    return xs, Ps, ll
+
+
+def _tv_predict(model: TimeVarying, xf, Pf):
+    """Predictions xp, Pp (N, n[, n]) from the filtered states (s_0|-1 = m0, P0)."""
+    F, b = model.F[:-1], model.b[:-1]
+    xp = np.concatenate([model.m0[None], (F @ xf[:-1, :, None])[..., 0] + b])
+    Pp = np.concatenate([model.P0[None], _sym(F @ Pf[:-1] @ _T(F) + model.Q[:-1])])
+    return xp, Pp
+
+
+def tv_filter_scan(model: TimeVarying):
+    """`tv_filter` as a parallel prefix scan (Sarkka & Garcia-Fernandez 2021, Lemma 7 with an
+    offset): the same (xf, Pf, xp, Pp, loglik) with ~2 sqrt(N) vectorised steps, not N."""
+    N, n = model.b.shape
+    ok = model.ok[:, None, None]
+    # Each step's prior given the previous state: N(F s + b, Q); the first: N(m0, P0).
+    Pm = np.concatenate([model.P0[None], model.Q[:-1]])
+    Fk = np.concatenate([np.zeros((1, n, n)), model.F[:-1]])
+    u = np.concatenate([model.m0[None], model.b[:-1]])
+    H, R = model.H, model.R
+    S = H @ Pm @ _T(H) + R
+    Sinv_H = np.linalg.solve(S, H)
+    G = Pm @ _T(Sinv_H)
+    IKH = np.eye(n) - G @ H
+    r = model.y - (H @ u[..., None])[..., 0]  # measurement less the offset's prediction
+    A = np.where(ok, IKH @ Fk, Fk)
+    b = u + np.where(ok[..., 0], (G @ r[..., None])[..., 0], 0.0)
+    C = np.where(ok, _sym(IKH @ Pm), Pm)
+    FtHt = _T(Fk) @ _T(H)
+    eta = np.where(ok[..., 0], (FtHt @ np.linalg.solve(S, r[..., None]))[..., 0], 0.0)
+    J = np.where(ok, FtHt @ Sinv_H @ Fk, 0.0)
+    elems = tuple(a[:, None] for a in (A, b, C, eta, J))  # a candidate axis for the operator
+    _, xf, Pf, _, _ = prefix_scan(elems, _filter_op, _filter_identity(n, 1))
+    xf, Pf = xf[:, 0], _sym(Pf[:, 0])
+    xp, Pp = _tv_predict(model, xf, Pf)
+    e = model.y - (H @ xp[..., None])[..., 0]
+    Se = H @ Pp @ _T(H) + R
+    sel = np.flatnonzero(model.ok)
+    _, logdet = np.linalg.slogdet(Se[sel])
+    quad = np.einsum("mi,mi->m", e[sel], np.linalg.solve(Se[sel], e[sel, :, None])[..., 0])
+    ll = -0.5 * float((quad + logdet + e.shape[1] * LOG_2PI).sum())
+    return xf, Pf, xp, Pp, ll
+
+
+def tv_smoother_scan(model: TimeVarying):
+    """`tv_smoother` with both passes as parallel scans: xs (N, n), Ps (N, n, n), loglik."""
+    xf, Pf, xp, Pp, ll = tv_filter_scan(model)
+    E = _T(np.linalg.solve(Pp[1:], model.F[:-1] @ Pf[:-1]))  # Pf F^T Pp+^-1
+    g = xf[:-1] - (E @ xp[1:, :, None])[..., 0]
+    L = _sym(Pf[:-1] - E @ Pp[1:] @ _T(E))
+    E = np.concatenate([E, np.zeros_like(E[:1])])[::-1, None]
+    g = np.concatenate([g, xf[-1:]])[::-1, None]
+    L = np.concatenate([L, Pf[-1:]])[::-1, None]
+    n = xf.shape[1]
+    _, xs, Ps = prefix_scan((E, g, L), _smoother_op, _smoother_identity(n, 1))
+    return xs[::-1, 0], _sym(Ps[::-1, 0]), ll
