@@ -134,25 +134,31 @@ def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
 def _recursion_one(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
     """`VariationalEstimator._recursion` for a single flight on Python floats: the same
     arithmetic without numpy's ~1 us per call on 3-vectors (the batched-vs-single test checks
-    the two paths against each other)."""
-    G, M, wb, ok = G.tolist(), M.tolist(), w_bar.tolist(), ok.tolist()
+    the two paths against each other).  The linearised forcing beta (G + M (w - w_bar)) is
+    c + B w with c = beta (G - M w_bar) and B = beta M, formed for the window at once: 12
+    numbers a sample in the loop, unpacked from one list (~2x faster than indexing)."""
+    n = len(G)
+    c = beta * (G - np.einsum("nij,nj->ni", M, w_bar))
+    rows = np.concatenate([c, (beta * M).reshape(n, 9)], 1).tolist()
     l0, l1, l2 = (float(v) for v in lam)
     w0, w1, w2 = (float(v) for v in w)
+    step, tanh, sqrt = dt * a_max, math.tanh, math.sqrt
     traj, lams = [], []
-    for n in range(len(G)):
-        traj.append((w0, w1, w2))
-        if ok[n]:
-            d0, d1, d2 = w0 - wb[n][0], w1 - wb[n][1], w2 - wb[n][2]
-            m, g = M[n], G[n]
-            l0 = rho * l0 + beta * (g[0] + m[0][0] * d0 + m[0][1] * d1 + m[0][2] * d2)
-            l1 = rho * l1 + beta * (g[1] + m[1][0] * d0 + m[1][1] * d1 + m[1][2] * d2)
-            l2 = rho * l2 + beta * (g[2] + m[2][0] * d0 + m[2][1] * d1 + m[2][2] * d2)
-            norm = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+    for (c0, c1, c2, m00, m01, m02, m10, m11, m12, m20, m21, m22), good in zip(
+        rows, ok.tolist(), strict=True
+    ):
+        traj += (w0, w1, w2)
+        if good:
+            l0 = rho * l0 + c0 + m00 * w0 + m01 * w1 + m02 * w2
+            l1 = rho * l1 + c1 + m10 * w0 + m11 * w1 + m12 * w2
+            l2 = rho * l2 + c2 + m20 * w0 + m21 * w1 + m22 * w2
+            norm = sqrt(l0 * l0 + l1 * l1 + l2 * l2)
             if norm > 0:
-                k = dt * a_max * math.tanh(norm) / norm
+                k = step * tanh(norm) / norm
                 w0, w1, w2 = w0 + k * l0, w1 + k * l1, w2 + k * l2
-        lams.append((l0, l1, l2))
-    return np.array(traj)[None], np.array(lams)[None], np.array([[w0, w1, w2]])
+        lams += (l0, l1, l2)
+    shape = (1, n, 3)
+    return np.array(traj).reshape(shape), np.array(lams).reshape(shape), np.array([[w0, w1, w2]])
 
 
 class _Window:
