@@ -13,7 +13,7 @@ variants:                 # as conf/experiment/monte_carlo.yaml
 n_seeds: 20               # seeds first_seed .. first_seed + n_seeds - 1 (the multirun's range(0,20))
 first_seed: 0
 confidence: 0.95          # two-sided interval of the mean over seeds; assumed (as the multirun's summary)
-sim_batch_chunk: 512      # flights per chunk of the batched simulator (flight/batch_simulate.py CHUNK); assumed
+sim_batch_chunk: 4096     # flights per chunk of the batched simulator (flight/batch_simulate.py CHUNK); assumed
 n_jobs: 1                 # the evaluation in this process: the batch's flights are handed over in memory
 
 hydra:

@@ -29,7 +29,9 @@ from .lqr import N_REG
 from .simulate import SimConfig, SimResult
 
 AUX = AUX_NAMES
-CHUNK = 512  # flights per chunk: per-op overhead amortised, a chunk's arrays stay in cache
+# flights per chunk: amortises the per-op overhead of the ~250 ufuncs of a stage (measured on the
+# loaded 2-core machine: chunks of 512 -> 17k, 1024 -> 21k, 2048 to 8192 -> 35-45k flight-steps/s)
+CHUNK = 4096
 
 
 @dataclass

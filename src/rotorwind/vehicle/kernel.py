@@ -3,11 +3,11 @@ hoisted: the simulator's right-hand side (issue 14).
 
 `VehicleModel(P, AnalyticLoads(P)).evaluate` is the reference (one physics source for floats,
 tensors and autograd, written as small functions); this is the same arithmetic for the two
-back-ends that only integrate: Python floats (the single-flight simulator, ~40,000 calls a
-flight) and float64 numpy arrays of B flights (the batched simulator).  Every parameter
-product is computed once here, the two rotors share their common terms, and nothing is
-allocated but the result tuples.  Agreement with the reference is tested to round-off
-(tests/test_kernel.py).
+back-ends that only integrate: Python floats (the single-flight simulator, 4 calls per RK4
+step, 20,000 for a 50 s flight at 100 Hz) and float64 numpy arrays of B flights (the batched
+simulator).  Every parameter product is computed once here, the two rotors enter as their
+sums and differences, and nothing is allocated but the result tuples.  Agreement with the
+reference is tested to round-off (tests/test_kernel.py).
 """
 
 from __future__ import annotations
@@ -122,8 +122,9 @@ class AnalyticRHS:
         return li
 
     def _inflow_arrays(self, c0, c1, mu2, muz):
-        """The same on (B,) arrays: a fixed number of Newton steps (iterations + 1; converged
-        flights stay at their root), then the bisection where the residual is still large."""
+        """The same on (B,) arrays: Newton steps until every flight's step is at round-off (at
+        most iterations + 1; a converged flight stays at its root), then the bisection where
+        the residual is still large."""
         floor = self.floor
 
         def residual(li):
@@ -140,7 +141,11 @@ class AnalyticRHS:
 
         li = np.sqrt(np.abs(c0) / 2 + 1e-6) * np.where(c0 >= 0, 1.0, -1.0) + np.maximum(muz, 0.0)
         for _ in range(self.iterations + 1):
-            li = step(li)
+            new = step(li)
+            done = np.abs(new - li).max() <= 1e-15  # every flight at round-off, as the floats stop
+            li = new
+            if done:
+                break
         bad = np.abs(residual(li)) > _INFLOW_TOL * (1 + np.abs(c0))
         if bad.any():
             h = c0 / (2 * floor + c1)
