@@ -30,7 +30,7 @@ from .simulate import SimConfig, SimResult
 
 AUX = AUX_NAMES
 # flights per chunk: amortises the per-op overhead of the ~250 ufuncs of a stage (measured on the
-# loaded 2-core machine: chunks of 512 -> 17k, 1024 -> 21k, 2048 to 8192 -> 35-45k flight-steps/s)
+# loaded 2-core machine, docs/profile.md: chunks of 512 -> 17k, 2048 to 8192 -> 30-46k steps/s)
 CHUNK = 4096
 
 
