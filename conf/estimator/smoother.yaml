@@ -34,3 +34,4 @@ joint:                    # stage 2: the wind smoothed together with the body st
   angle_sigma: 1.0e-4     # rad/s/sqrt(s), of the Euler-angle kinematics (exact but for the Euler step); assumed
   rate_sigma: 0.00316     # rad/s^2/sqrt(s), model-error noise of the moment equations; tuned on the tuning set (same grid 0.001/0.00316/0.01; flat: 0.1223-0.1233 m/s)
   prior_factor: 10.0      # -, prior std of the initial body states in units of their sensor std; assumed (broad: the first measurement sets them)
+model_error_std_mps: [0.0, 0.014, 0.004]  # m/s, model-error std per NED component added in quadrature to the error bars (a bias of the networks no likelihood sees); tuned on the tuning set (docs/tuning.md: per component the smallest value whose pooled 2-sigma coverage over the 8 flights is >= 0.95; without it 0.954 / 0.940 / 0.901)

@@ -84,6 +84,7 @@ class AccelFilterConfig:
     airspeed_floor: float = 5.0  # m/s
     chunk: int = 20000  # samples per batched linearisation call (memory)
     joint: JointConfig | None = None  # smoother only: the state-and-wind stage (smoother.py)
+    model_error_std: tuple = (0.0, 0.0, 0.0)  # m/s, smoother only: added to the error bars
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> AccelFilterConfig:
@@ -135,6 +136,9 @@ class AccelFilterConfig:
             airspeed_floor=config.positive(cfg, "airspeed_floor_mps", prefix),
             chunk=int(config.number(cfg, "linearisation_chunk_samples", prefix, lo=1)),
             joint=_joint(cfg, prefix),
+            model_error_std=config.vector(cfg, "model_error_std_mps", 3, prefix, lo=0.0)
+            if "model_error_std_mps" in cfg
+            else (0.0, 0.0, 0.0),
         )
 
 

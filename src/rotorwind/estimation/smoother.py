@@ -16,7 +16,8 @@ J_x Sigma_x J_x^T).  The positions stay measured inputs (their noise enters R an
 noise they share is decorrelated, `linear_gaussian.decorrelate`).
 
 Returns the posterior std of each wind component in `WindEstimate.extra["wind_std"]` (saved
-as `extra_wind_std`).
+as `extra_wind_std`), with a model-error std per component (``model_error_std_mps``, chosen
+on the tuning set) added in quadrature.
 """
 
 from __future__ import annotations
@@ -137,9 +138,11 @@ class WindSmoother(AccelKalmanFilter):
         """Wind (N,3), covariance (N,3,3) and diagnostics of one flight (numpy inputs)."""
         w, cov, info = super().estimate_one(x, u, z, ok, dt)
         jcfg = self.cfg.joint
-        if jcfg is None or jcfg.passes == 0:
-            return w, cov, info
-        return self.joint_stage(x, u, z, ok, dt, w, info, jcfg)
+        if jcfg is not None and jcfg.passes > 0:
+            w, cov, info = self.joint_stage(x, u, z, ok, dt, w, info, jcfg)
+        # The model's own error (the networks against the vehicle; a bias the likelihood
+        # cannot see, it moves the wind) as independent error per component.
+        return w, cov + np.diag(np.square(self.cfg.model_error_std)), info
 
     def joint_stage(self, x, u, z, ok, dt, w, info, jcfg):
         """Stage 2 from the wind-only stage's wind w and diagnostics info (its wind model)."""
