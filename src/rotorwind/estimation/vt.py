@@ -200,39 +200,51 @@ class VariationalEstimator:
 
     # -- model pieces ------------------------------------------------------------------------
     def _gradient(self, x, u, z, w, need_jacobian: bool):
-        """G = J^T R^-1 (z - g) at (x, u, w) for (..., 3) w; optionally M = -J^T R^-1 J."""
+        """G = J^T R^-1 (z - g) at (x, u, w) for (..., 3) w; optionally M = -J^T R^-1 J.
+
+        G is one reverse-mode VJP; where J is wanted anyway (its three rows are three reverse
+        passes), G is J^T R^-1 r from those rows instead of a fourth pass: the same autograd
+        derivatives, summed in another order (~1e-16 relative)."""
         w = w.detach().requires_grad_(True)
         g = self.model.specific_force(x, u, w)
         resid = (z - g).detach()
-        (G,) = torch.autograd.grad(
-            g, w, grad_outputs=self.r_inv * resid, retain_graph=need_jacobian
-        )
-        M = None
-        if need_jacobian:
-            rows = [
-                torch.autograd.grad(g[..., i].sum(), w, retain_graph=i < 2)[0] for i in range(3)
-            ]
-            J = torch.stack(rows, -2)  # (..., 3 outputs, 3 wind)
-            M = -self.r_inv * J.transpose(-1, -2) @ J
-        return G.detach(), M, resid
+        if not need_jacobian:
+            (G,) = torch.autograd.grad(g, w, grad_outputs=self.r_inv * resid)
+            return G.detach(), None, resid
+        rows = [torch.autograd.grad(g[..., i].sum(), w, retain_graph=i < 2)[0] for i in range(3)]
+        J = torch.stack(rows, -2)  # (..., 3 outputs, 3 wind)
+        return self._from_jacobian(J, resid)
 
-    def _preconditioner(self, x, u):
+    def _from_jacobian(self, J, resid):
+        """(G = J^T R^-1 r, M = -J^T R^-1 J, r) from J (..., 3, 3) and the residual r."""
+        Jt = J.transpose(-1, -2)
+        G = (Jt @ (self.r_inv * resid).unsqueeze(-1)).squeeze(-1)
+        return G, -self.r_inv * Jt @ J, resid
+
+    def _preconditioner(self, x, u, z=None):
         """(K0^-1 for the gauss_newton metric, M0 = -K0) with K0 = J0^T R^-1 J0, J0 = dg/dw at
         zero wind: a function of the data alone, so both solvers use the same metric (None,
-        None: the gradient metric, which needs neither)."""
+        None: the gradient metric, which needs neither).  With z, also G0 and r0 at zero wind
+        (`_from_jacobian`): the parallel solver's first sweep starts there."""
         if self.cfg.metric != "gauss_newton":
-            return None, None
-        _, J = wind_jacobian(self.model, x, u, torch.zeros(*x.shape[:-1], 3, dtype=x.dtype))
+            return (None, None) if z is None else (None, None, None, None)
+        g, J = wind_jacobian(self.model, x, u, torch.zeros(*x.shape[:-1], 3, dtype=x.dtype))
         K0 = self.r_inv * J.transpose(-1, -2) @ J
-        return torch.linalg.inv(K0), -K0
+        out = (torch.linalg.inv(K0), -K0)
+        if z is None:
+            return out
+        G0, _, r0 = self._from_jacobian(J, (z - g).detach())
+        return (*out, G0, r0)
 
-    def _preconditioner_chunked(self, x, u, samples: int = 100_000):
+    def _preconditioner_chunked(self, x, u, z=None, samples: int = 100_000):
         """`_preconditioner` over (B, N) inputs in chunks of time, to bound memory."""
         if self.cfg.metric != "gauss_newton":
-            return None, None
+            return (None, None) if z is None else (None, None, None, None)
         step = max(1, samples // x.shape[0])
         parts = [
-            self._preconditioner(x[:, i : i + step], u[:, i : i + step])
+            self._preconditioner(
+                x[:, i : i + step], u[:, i : i + step], None if z is None else z[:, i : i + step]
+            )
             for i in range(0, x.shape[1], step)
         ]
         return tuple(torch.cat(p, 1) for p in zip(*parts, strict=True))
@@ -302,7 +314,7 @@ class VariationalEstimator:
         lam, w = np.zeros((B, 3)), np.zeros((B, 3))
         out, rnorm = np.zeros((B, N, 3)), np.zeros((B, N))
         valid = b.valid.numpy()[..., None]
-        P, M0 = self._preconditioner_chunked(x, u)  # data only: once for the flight
+        P, M0, G0, r0 = self._preconditioner_chunked(x, u, z)  # data only: once for the flight
         dF0 = None if P is None else self._metric_linear(P, M0)
         win = _Window(B)
         n0, sweeps, evals, lin = 0, 0, 0, 0
@@ -312,7 +324,12 @@ class VariationalEstimator:
             n1 = min(n0 + (W if win.length <= W // 2 else win.length), N)
             if n0 + win.length < n1:
                 self._enter(win, n0 + win.length, n1, w, dF0)
-            G, r, n_lin = self._sweep_forcing(win, x, u, z, P, n0)
+            if sweeps == 0 and G0 is not None and n1 - n0 == win.length:
+                # the first window's guess is zero wind: its forcing came with the metric
+                G = (self.cfg.gauss_newton_gain * P[:, :n1] @ G0[:, :n1, :, None])[..., 0]
+                G, r, n_lin = G.numpy(), r0[:, :n1], 0
+            else:
+                G, r, n_lin = self._sweep_forcing(win, x, u, z, P, n0)
             evals, lin = evals + n1 - n0, lin + n_lin
             traj, lams, w_end = self._recursion(
                 G, win.M, win.w_bar, valid[:, n0:n1], lam, w, rho, beta, dt, a_max
