@@ -22,8 +22,9 @@ Two solvers give the same discrete solution:
 - ``parallel`` (default): Newton waveform relaxation on a window sliding along the flight.
   Each sweep evaluates g and the VJP for the whole window in one batched call at the previous
   sweep's trajectory, then runs the cheap 3-D recursion with G linearised around it,
-  G(w) ~ G(w_bar) - J^T R^-1 J (w - w_bar), J taken once per sample, when it enters the
-  window; the converged leading samples are committed and the window slides on.  At
+  G(w) ~ G(w_bar) - J^T R^-1 J (w - w_bar), J taken when a sample enters the window and
+  once more at its first swept trajectory (near-Newton: the window converges as a whole);
+  the converged leading samples are committed and the window slides on.  At
   convergence w == w_bar, so the result is the sequential solution (to `tol`), not an
   approximation of it; the linearisation only decides how fast the sweeps converge.
 """
