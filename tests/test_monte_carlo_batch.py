@@ -69,3 +69,13 @@ def test_monte_carlo_batch_equals_the_per_seed_evaluation(tmp_path):
         got = np.asarray(batch["cases"]["case3"]["vt"][m])
         want = np.asarray(single["cases"]["case3"]["vt"][m])
         assert np.abs(got - want).max() <= 1e-9, m
+
+
+@pytest.mark.parametrize("key,value", [("n_seeds", 0), ("first_seed", -1), ("cases", [])])
+def test_bad_monte_carlo_config_names_the_key(tmp_path, key, value):
+    """No seeds, a negative seed, no case: ConfigError naming the key, before any flight."""
+    from rotorwind.evaluation.monte_carlo import run
+
+    cfg = {**to_plain(_cfg("monte_carlo", [])), key: value}
+    with pytest.raises(ConfigError, match=key):
+        run(cfg, tmp_path)

@@ -40,24 +40,23 @@ def _noise_variants(cfg: dict) -> list[dict]:
 
 
 def fly_seeds(cfg: dict, seeds: list[int]) -> list[tuple]:
-    """(setup, flight) of every case, sensor variant and seed, each case's seeds in one batch:
-    the setups are those `evaluate` builds for the seed (`_Runs.flight`)."""
+    """(setup, flight) of every case, sensor variant and seed: the setups `evaluate` builds
+    for the seed (`_Runs.flight`), flown in one batch per flight duration (the cases of one
+    config share vehicle and simulator; the batch pays off with the number of flights in it,
+    docs/profile.md)."""
     chunk = int(number(cfg, "sim_batch_chunk", lo=1)) if "sim_batch_chunk" in cfg else CHUNK
-    pairs = []
+    groups = {}
     for name in cfg["cases"]:
         for sensors in _noise_variants(cfg):
-            setups = [
-                Setup.from_config(
-                    {
-                        **cfg,
-                        "sensors": sensors,
-                        "case": case_config(name, seed, cfg.get("duration_s")),
-                    }
-                )
-                for seed in seeds
-            ]
-            pairs += zip(setups, fly_batch(setups, chunk), strict=True)
-    return pairs
+            for seed in seeds:
+                case = case_config(name, seed, cfg.get("duration_s"))
+                setup = Setup.from_config({**cfg, "sensors": sensors, "case": case})
+                groups.setdefault(setup.case.duration, []).append(setup)
+    return [
+        pair
+        for setups in groups.values()
+        for pair in zip(setups, fly_batch(setups, chunk), strict=True)
+    ]
 
 
 def run(cfg, out_dir: Path) -> dict:

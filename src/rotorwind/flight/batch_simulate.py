@@ -125,20 +125,25 @@ def _check(t: float, x: np.ndarray, V, cfg: SimConfig, first: int):
 
 
 def _rhs(model: VehicleModel):
-    """f(x (12, B), u (4, B), w (3, B)) -> (x_dot (12, B), accel (3, B), aux (6, B))."""
+    """f(x (12, B), u (4, B), w (3, B)) -> (x_dot (12, B), accel (3, B), aux (6, B)); with
+    full=False x_dot alone."""
     if type(model) is VehicleModel and type(model.loads) is AnalyticLoads:
         kernel = AnalyticRHS(model.params, arrays=True).evaluate
 
-        def analytic(x, u, w):
+        def analytic(x, u, w, full=True):
             xdot, acc, aux = kernel(x, u, w)
+            if not full:  # an RK4 stage needs x_dot only
+                return np.stack(xdot)
             return np.stack(xdot), np.stack(acc), np.stack(aux)
 
         return analytic
 
-    def generic(x, u, w):
+    def generic(x, u, w, full=True):
         xdot, acc, aux = model.evaluate(
             *(torch.as_tensor(np.ascontiguousarray(a.T)) for a in (x, u, w))
         )
+        if not full:
+            return xdot.numpy().T
         return xdot.numpy().T, acc.numpy().T, torch.stack([aux[a] for a in AUX]).numpy()
 
     return generic
@@ -165,12 +170,12 @@ def _chunk(f, sases, wh, ends, x, n_steps, cfg, first):
         wm = wh[2 * n + 1]
         ctl.set_time(t + h2)
         x2 = x + h2 * k1
-        k2 = f(x2, ctl.law(x2), wm)[0]
+        k2 = f(x2, ctl.law(x2), wm, False)
         x3 = x + h2 * k2
-        k3 = f(x3, ctl.law(x3), wm)[0]
+        k3 = f(x3, ctl.law(x3), wm, False)
         ctl.set_time(t + dt)
         x4 = x + dt * k3
-        k4 = f(x4, ctl.law(x4), ends[n])[0]
+        k4 = f(x4, ctl.law(x4), ends[n], False)
         x = x + h6 * (k1 + 2 * k2 + 2 * k3 + k4)
     # (N, C, B) -> (B, N, C) per logged quantity
     return [np.stack(c).transpose(2, 0, 1) for c in zip(*rows, strict=True)], ctl
