@@ -3,11 +3,12 @@
     python scripts/monte_carlo.py [n_seeds=20] [first_seed=0] hydra.run.dir=DIR
 
 `scripts/evaluate.py -m +experiment=monte_carlo` runs one Hydra job per seed, and each job
-flies its cases one by one.  Here the seeds of a case (per sensor-noise variant) are flown
-together by the batched simulator (`flight.batch_simulate.fly_batch`: fly()'s flights, to
-round-off), then `evaluation.evaluate` runs seed by seed on those flights (`flight.run.preflown`)
-into DIR/seed=K/, the layout of a multirun folder, and the sweep summary
-(`evaluation.aggregate`, as the multirun's callback) into DIR/summary.
+flies its cases one by one.  Here every case, sensor-noise variant and seed of one flight
+duration is flown in one batch by the batched simulator (`flight.batch_simulate.fly_batch`:
+fly()'s flights, to round-off; a batch beats fly() from ~30 flights on), then
+`evaluation.evaluate` runs seed by seed on those flights (`flight.run.preflown`) into
+DIR/seed=K/, the layout of a multirun folder, and the sweep summary (`evaluation.aggregate`,
+as the multirun's callback) into DIR/summary.
 """
 
 from __future__ import annotations
