@@ -79,3 +79,14 @@ def test_float_recursion_equals_numpy_recursion():
     batched = VariationalEstimator._recursion(*ref_args, *args)  # B = 2: the numpy path
     for a, b in zip(one, batched, strict=True):
         assert np.abs(a[0] - b[0]).max() < 1e-12
+
+
+def test_ab_loads_an_older_vt_file():
+    """`profiling --ab-vt` runs a vt.py from git history beside this one: loaded from a file
+    as a module of its own (here this very file), with its relative imports."""
+    from rotorwind.estimation import vt
+    from rotorwind.evaluation.profiling import _old_vt_module
+
+    old = _old_vt_module(vt.__file__)
+    assert old.VariationalEstimator is not VariationalEstimator
+    assert old.VTConfig().window == VTConfig().window

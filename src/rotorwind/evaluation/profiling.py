@@ -2,6 +2,8 @@
 
     python -m rotorwind.evaluation.profiling [OUT.json] [batch_flights] [figure,figure,...]
     python -m rotorwind.evaluation.profiling --ab [vt,ekf] [repeats]   (folded vs unfolded)
+    python -m rotorwind.evaluation.profiling --ab-vt OLD_VT.py [repeats] [flights,seconds]
+        (this VT against an older vt.py, e.g. `git show 0fe74ab:src/rotorwind/estimation/vt.py`)
 
 Runs the bench config's case-3 flight, then the VT, EKF, ekf_accel, smoother and the batched
 VT under cProfile, one figure at a time, and reports per figure the hot functions' share of
@@ -135,6 +137,77 @@ def ab_networks(cfg, names=("vt", "ekf"), repeats: int = 3) -> dict:
     return out
 
 
+def _old_vt_module(path):
+    """An older `estimation/vt.py` (a file from git history) loaded as a sibling module."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rotorwind.estimation._vt_ab", path)
+    module = importlib.util.module_from_spec(spec)
+    module.__package__ = "rotorwind.estimation"
+    sys.modules[spec.name] = module  # dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def ab_vt(cfg, old_path, repeats: int = 3, batch=None, old_overrides=None) -> dict:
+    """Wall times [s] of this VT and an older vt.py (`old_path`) on the bench flight,
+    interleaved in one process (ABBA...), their median ratio and the largest wind difference
+    [m/s].  The old one runs on the stacked-bmm network layout it had (`_BLOCK_DIAG_MAX = 0`)
+    and with `old_overrides` of the VT config (its window and tolerance).  batch: (flights,
+    seconds) for the batched VT on noisy copies of the flight's first seconds instead."""
+    import numpy as np
+    import torch
+
+    from ..config import to_plain
+    from ..estimation.factory import build_estimator, estimate
+    from ..estimation.nn_model import network_model
+    from ..flight.run import Setup, fly
+    from ..flight.sensors import SensorNoise
+    from ..surrogate import export
+    from ..vehicle.params import VehicleParams
+    from .bench import noisy_copies
+
+    cfg = to_plain(cfg)
+    torch.set_num_threads(int(cfg.get("threads", 1)))
+    params = VehicleParams.from_config(cfg["vehicle"])
+    sensors = SensorNoise.from_config(cfg["sensors"])
+    log = fly(Setup.from_config(cfg), progress=False).log
+    logs = [log] if batch is None else noisy_copies(log.slice(0, batch[1]), sensors, batch[0])
+    new_coefs = export.load_coefficient_set(None, params)
+    keep, export._BLOCK_DIAG_MAX = export._BLOCK_DIAG_MAX, 0
+    try:
+        old_coefs = export.load_coefficient_set(None, params)
+        for group in export.GROUPS:  # fill the folded cache with the old layout
+            old_coefs._fused(group, (0, 1, 2))
+            old_coefs._fused(group, None)
+    finally:
+        export._BLOCK_DIAG_MAX = keep
+    old_vt = _old_vt_module(old_path)
+    old_cfg = {**cfg["vt"], **(old_overrides or {})}
+    ests = {
+        "new": build_estimator(cfg["vt"], params, sensors, new_coefs),
+        "old": old_vt.VariationalEstimator(
+            network_model(params, old_coefs), old_vt.VTConfig.from_config(old_cfg)
+        ),
+    }
+    times, wind, sweeps = {"old": [], "new": []}, {}, {}
+    for rep in range(repeats):
+        for k in ("old", "new") if rep % 2 == 0 else ("new", "old"):
+            start = time.perf_counter()
+            res = estimate(ests[k], logs)
+            times[k].append(time.perf_counter() - start)
+            wind[k] = np.stack([r.wind for r in res])
+            sweeps[k] = res[0].diagnostics.get("sweeps")
+    return {
+        **{f"{k}_s": v for k, v in times.items()},
+        "sweeps": sweeps,
+        "flight_steps": len(logs) * logs[0].n,
+        "median_ratio_new_over_old": float(np.median(times["new"]) / np.median(times["old"])),
+        "max_wind_difference_mps": float(np.abs(wind["old"] - wind["new"]).max()),
+        "load_average_1min": os.getloadavg()[0],
+    }
+
+
 def bench_config(overrides=()):
     """The composed bench config (vt, ekf, ekf_accel, smoother)."""
     from hydra import compose, initialize_config_dir
@@ -151,6 +224,14 @@ def main(argv) -> None:
         names = tuple(argv[2].split(",")) if len(argv) > 2 else ("vt", "ekf")
         repeats = int(argv[3]) if len(argv) > 3 else 3
         print(json.dumps(ab_networks(bench_config(), names, repeats), indent=1))
+        return
+    if len(argv) > 2 and argv[1] == "--ab-vt":  # --ab-vt OLD_VT.py [repeats] [flights,s]
+        repeats = int(argv[3]) if len(argv) > 3 else 3
+        batch = tuple(float(v) for v in argv[4].split(",")) if len(argv) > 4 else None
+        batch = None if batch is None else (int(batch[0]), batch[1])
+        # the old VT's own settings at 0fe74ab (window 800, tol 1e-11): conf/estimator/vt.yaml
+        old = {"window_samples": 800, "tol_mps": 1e-11}
+        print(json.dumps(ab_vt(bench_config(), argv[2], repeats, batch, old), indent=1))
         return
     path = argv[1] if len(argv) > 1 else "profile.json"
     flights = int(argv[2]) if len(argv) > 2 else 100
