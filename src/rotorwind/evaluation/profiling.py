@@ -2,7 +2,7 @@
 
     python -m rotorwind.evaluation.profiling [OUT.json] [batch_flights] [figure,figure,...]
     python -m rotorwind.evaluation.profiling --ab [vt,ekf] [repeats]   (folded vs unfolded)
-    python -m rotorwind.evaluation.profiling --ab-vt OLD_VT.py [repeats] [flights,seconds]
+    python -m rotorwind.evaluation.profiling --ab-vt OLD_VT.py [repeats] [flights,s|-] [overrides]
         (this VT against an older vt.py, e.g. `git show 0fe74ab:src/rotorwind/estimation/vt.py`)
 
 Runs the bench config's case-3 flight, then the VT, EKF, ekf_accel, smoother and the batched
@@ -225,13 +225,16 @@ def main(argv) -> None:
         repeats = int(argv[3]) if len(argv) > 3 else 3
         print(json.dumps(ab_networks(bench_config(), names, repeats), indent=1))
         return
-    if len(argv) > 2 and argv[1] == "--ab-vt":  # --ab-vt OLD_VT.py [repeats] [flights,s]
+    if len(argv) > 2 and argv[1] == "--ab-vt":  # OLD_VT.py [repeats] [flights,s | -] [overrides]
         repeats = int(argv[3]) if len(argv) > 3 else 3
-        batch = tuple(float(v) for v in argv[4].split(",")) if len(argv) > 4 else None
-        batch = None if batch is None else (int(batch[0]), batch[1])
+        batch = None
+        if len(argv) > 4 and argv[4] != "-":
+            n, seconds = argv[4].split(",")
+            batch = (int(n), float(seconds))
         # the old VT's own settings at 0fe74ab (window 800, tol 1e-11): conf/estimator/vt.yaml
         old = {"window_samples": 800, "tol_mps": 1e-11}
-        print(json.dumps(ab_vt(bench_config(), argv[2], repeats, batch, old), indent=1))
+        cfg = bench_config(argv[5:])  # e.g. case=case1 case.duration_s=20
+        print(json.dumps(ab_vt(cfg, argv[2], repeats, batch, old), indent=1))
         return
     path = argv[1] if len(argv) > 1 else "profile.json"
     flights = int(argv[2]) if len(argv) > 2 else 100
