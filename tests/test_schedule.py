@@ -155,6 +155,45 @@ def test_force_only_path_equals_the_full_loads(params, shipped, schedule):
     torch.testing.assert_close(model.specific_force(x, u, w), accel, rtol=0, atol=1e-12)
 
 
+def _terms_direct(s: OperatingSchedule, V, alpha, x, rows):
+    """`terms` from the Surface (spline rows gathered per sample, Horner in d_alpha) and loops
+    over the offset rows and the derivative entries: the construction before issue 11's speed-up."""
+    y, D = s.offsets(V, alpha, extra=tuple(range(len(s.d_rows))))
+    cols = [torch.zeros_like(V) for _ in range(2 * len(rows))]
+    for c, o in enumerate(s.offset_rows):
+        if o % 6 in rows:
+            k = (o // 6) * len(rows) + rows.index(o % 6)
+            cols[k] = cols[k] + y[..., c]
+    for e, (row, j) in enumerate(zip(s.d_rows, s.d_inputs, strict=True)):
+        if row in rows:
+            k = len(rows) + rows.index(row)
+            cols[k] = cols[k] + D[..., e] * x[..., j]
+    out = torch.stack(cols, -1)
+    return out[..., : len(rows)], out[..., len(rows) :]
+
+
+@pytest.mark.parametrize("speeds", [(29.0, 29.5), (0.0, 46.0)])  # one interval; all, clamped
+@pytest.mark.parametrize("rows", [(0, 1, 2, 3, 4, 5), (0, 1, 2)])
+def test_terms_per_interval_product_equals_the_direct_formula(schedule, speeds, rows):
+    """Values and gradients (V, alpha, x) of the folded per-interval evaluation against the
+    direct one, in one interval and across every interval (grouped path)."""
+    g = torch.Generator().manual_seed(2)
+    n = 500
+    lo, hi = speeds
+    V = (lo + (hi - lo) * torch.rand(n, generator=g, dtype=torch.float64)).requires_grad_(True)
+    alpha = (0.6 * torch.rand(n, generator=g, dtype=torch.float64) - 0.3).requires_grad_(True)
+    x = (0.05 * torch.randn(n, 7, generator=g, dtype=torch.float64)).requires_grad_(True)
+    weights = torch.randn(n, 2 * len(rows), generator=g, dtype=torch.float64)
+    got = torch.cat(schedule.terms(V, alpha, x, rows), -1)
+    ref = torch.cat(_terms_direct(schedule, V, alpha, x, list(rows)), -1)
+    # coefficients ~0.1: reordered sums, measured <= 4e-17
+    torch.testing.assert_close(got, ref, rtol=0, atol=2e-16)
+    g_got = torch.autograd.grad((got * weights).sum(), [V, alpha, x])
+    g_ref = torch.autograd.grad((ref * weights).sum(), [V, alpha, x])
+    for a, b in zip(g_got, g_ref, strict=True):  # measured <= 8e-16 of the largest
+        assert float((a - b).abs().max()) <= 5e-15 * float(b.abs().max())
+
+
 def test_spline_matches_scipy_and_its_derivative():
     from scipy.interpolate import CubicSpline
 

@@ -18,9 +18,10 @@ every tabulated trim and first order around it.  The schedule is a function of t
 airspeed V and angle of attack alpha, both computed from the air-relative velocity (the load
 model sees no attitude): per node a polynomial in d_alpha = alpha - alpha*_level(V) through the
 climb trims (a climb at c changes alpha by about -c/V), and a cubic spline in V of everything,
-evaluated in torch (bucketize + Horner), so the VT's autograd and the EKF's Jacobians go
-through it.  d_alpha is clamped to the climbs tabulated at that speed.  With
-`climb_points: 1` the schedule is the level trims in V alone.
+evaluated in torch, so the VT's autograd and the EKF's Jacobians go through it (the loads'
+terms per speed interval as one small matrix product, `OperatingSchedule.terms`).  d_alpha is
+clamped to the climbs tabulated at that speed.  With `climb_points: 1` the schedule is the
+level trims in V alone.
 
 The table is computed from the analytic model when the estimator is built (one trim and 14
 rotor evaluations per point, ~0.05 s each) and memoised per process: it is a function of the
@@ -413,32 +414,84 @@ class OperatingSchedule:
         self._plans = {}
 
     def _plan(self, rows):
-        """Which offset columns and derivative entries feed `rows`, and their scatter."""
+        """The per-interval matrices of `rows` (r of them), built once: C3 (n-1, 4, 3) maps the
+        powers (t^3, t^2, t, 1) of the speed interval to (alpha*, d_min, d_max), and W
+        (n-1, 4 m + 28, 2 r) maps the features of `_evaluate` to (a | b + D x) of the rows: the
+        spline, the polynomial in d_alpha and the scatter onto the rows folded into one matrix."""
         if rows not in self._plans:
-            r = len(rows)
+            r, m, K = len(rows), self.offsets.m, self.offsets.K
+            coef = self.offsets.spline.coef  # (n-1, 4, 3 + m K + E), highest power first
             pos = {row: k for k, row in enumerate(rows)}
-            off = [(k, o) for k, o in enumerate(self.offset_rows) if o % 6 in pos]
-            cols = tuple(k for k, _ in off)
-            scat = torch.zeros(len(off), 2 * r, dtype=torch.float64)  # -> (a | b) of rows
-            for i, (_, o) in enumerate(off):
-                scat[i, (o // 6) * r + pos[o % 6]] = 1.0
-            ent = [e for e in range(len(self.d_rows)) if self.d_rows[e] in pos]
-            dscat = torch.zeros(len(ent), r, dtype=torch.float64)
-            for i, e in enumerate(ent):
-                dscat[i, pos[self.d_rows[e]]] = 1.0
-            inputs = torch.tensor(self.d_inputs[ent], dtype=torch.long)
-            self._plans[rows] = (cols, scat, tuple(ent), inputs, dscat)
+            W = torch.zeros(coef.shape[0], 4, m + 7, 2 * r, dtype=torch.float64)
+            for c, o in enumerate(self.offset_rows):  # offsets: (t^q d^p) -> a or b of row o % 6
+                if o % 6 in pos:
+                    cols = [3 + p * K + c for p in range(m)]
+                    W[:, :, :m, (o // 6) * r + pos[o % 6]] = coef[:, :, cols]
+            for e, (row, j) in enumerate(zip(self.d_rows, self.d_inputs, strict=True)):
+                if row in pos:  # derivative entries: (t^q x_j) -> the body-fixed part of row
+                    W[:, :, m + j, r + pos[row]] += coef[:, :, 3 + m * K + e]
+            W_off = W[:, :, :m].reshape(coef.shape[0], 4 * m, 2 * r)
+            W_der = W[:, :, m:].reshape(coef.shape[0], 28, 2 * r)
+            self._plans[rows] = (coef[..., :3].contiguous(), torch.cat([W_off, W_der], 1))
         return self._plans[rows]
 
     def terms(self, V: torch.Tensor, alpha: torch.Tensor, x: torch.Tensor, rows=(0, 1, 2, 3, 4, 5)):
         """At airspeed V [m/s], angle of attack alpha [rad] (...,) and inputs x (..., 7) =
         ((p, q, r)/Omega, dA, dB, dC, dP), for the coefficient rows `rows` (r of them):
         a (..., r), the flow-part offset, and the body-fixed part b + D x (..., r).  Rotor
-        coefficients are then to_body(R + a) + b + D x."""
-        cols, scat, ent, inputs, dscat = self._plan(tuple(rows))
-        ab, D = self.offsets(V, alpha, cols, ent)
-        a, b = torch.split(ab @ scat, len(rows), -1)
-        return a, b + (D * x[..., inputs]) @ dscat
+        coefficients are then to_body(R + a) + b + D x.
+
+        The same function as `offsets` (spline in V, polynomial in d_alpha, derivative
+        entries times x), evaluated per speed interval as one small matrix product: the
+        samples of a batch mostly share one interval (a flight holds its speed), so there is
+        no per-sample gather of the 74 spline channels (issue 11: that made the EKF 1.5x
+        slower); a batch across intervals is grouped by interval."""
+        C3, W = self._plan(tuple(rows))
+        shape, r = V.shape, len(rows)
+        sp = self.offsets.spline
+        v = V.reshape(-1).clamp(sp.lo, sp.hi)
+        a_, x_ = alpha.reshape(-1), x.reshape(-1, 7)
+        if v.numel() == 0:
+            out = v.new_zeros(0, 2 * r)
+        else:
+            i = torch.bucketize(v.detach(), sp.inner, right=True)
+            first, last = int(i.min()), int(i.max())
+            if first == last:
+                out = self._evaluate(first, v, a_, x_, C3, W)
+            else:
+                out = self._grouped(i, v, a_, x_, C3, W)
+        a, b = torch.split(out.reshape(*shape, 2 * r), r, -1)
+        return a, b
+
+    def _evaluate(self, k, v, alpha, x, C3, W):
+        """(N, 2 r) of `terms` for N samples all in speed interval k."""
+        t = v - self.offsets.spline.knots[k]
+        t2 = t * t
+        T = torch.stack([t2 * t, t2, t, torch.ones_like(t)], -1)  # (N, 4)
+        a0, lo, hi = (T @ C3[k]).unbind(-1)
+        d = torch.maximum(torch.minimum(alpha - a0, hi), lo)
+        powers = [torch.ones_like(d)]
+        for _ in range(self.offsets.m - 1):
+            powers.append(powers[-1] * d)
+        Dp = torch.stack(powers, -1)  # (N, m): 1, d, d^2, ...
+        n = len(t)
+        feats = [(T[:, :, None] * Dp[:, None, :]).reshape(n, -1)]
+        feats.append((T[:, :, None] * x[:, None, :]).reshape(n, -1))
+        return torch.cat(feats, -1) @ W[k]
+
+    def _grouped(self, i, v, alpha, x, C3, W):
+        """`_evaluate` per speed interval present, back in the samples' order."""
+        order = torch.argsort(i, stable=True)
+        counts = torch.bincount(i, minlength=C3.shape[0]).tolist()
+        chunks, start = [], 0
+        for k, c in enumerate(counts):
+            if c:
+                idx = order[start : start + c]
+                chunks.append(self._evaluate(k, v[idx], alpha[idx], x[idx], C3, W))
+                start += c
+        inverse = torch.empty_like(order)
+        inverse[order] = torch.arange(len(order))
+        return torch.cat(chunks)[inverse]
 
     def values(self, V, alpha=None) -> dict:
         """The scheduled quantities at (V, alpha) (numpy, for checks; alpha None: the level
