@@ -147,9 +147,9 @@ def test_end_to_end_short_flight(name, gust_log, setup, tmp_path):
     keep = gust_log.t >= 1.0
     rmse = np.sqrt((err[keep] ** 2).mean(0))
     bound = 0.05 if name == "smoother" else 0.1
-    assert np.all(rmse < bound), rmse  # measured smoother max 0.020, ekf_accel max 0.043
+    assert np.all(rmse < bound), rmse  # measured smoother max 0.018, ekf_accel max 0.043
     peak = est.wind[:, 2].min()
-    # The gust's peak: measured -0.976 (smoother) and -1.108 (ekf_accel, causal: overshoots).
+    # The gust's peak: measured -0.981 (smoother) and -1.108 (ekf_accel, causal: overshoots).
     assert peak == pytest.approx(-1.0, abs=0.08 if name == "smoother" else 0.2)
     std = est.extra["wind_std"]
     assert std.shape == (len(est.t), 3) and np.all(std > 0)
@@ -157,6 +157,22 @@ def test_end_to_end_short_flight(name, gust_log, setup, tmp_path):
     path = est.save(tmp_path / "estimate.npz")
     back = WindEstimate.load(path)
     np.testing.assert_array_equal(back.extra["wind_std"], std)
+
+
+def test_joint_stage_lowers_the_error(gust_log, setup):
+    """The state-and-wind stage (the moment equations and the states' kinematics) against the
+    wind-only smoother on the same log: measured 3-D rmse 0.0214 against 0.0239 m/s."""
+    params, sensors, coefs = setup
+    rmse = []
+    for passes in (0, 2):
+        cfg = conf_yaml("estimator/smoother.yaml")
+        cfg["accel_sigma_mps2"] = sensors.accel_sigma
+        cfg["joint"]["passes"] = passes
+        (est,) = estimate(build_estimator(cfg, params, sensors, coefs), gust_log)
+        keep = gust_log.t >= 1.0
+        rmse.append(np.sqrt(((est.wind - gust_log.wind_true)[keep] ** 2).sum(1).mean()))
+        assert ("joint_pass_change_mps" in est.diagnostics) == (passes > 0)
+    assert rmse[1] < 0.95 * rmse[0], rmse
 
 
 def test_dropout_in_a_flight_log(gust_log, setup):
@@ -178,7 +194,7 @@ def test_dropout_in_a_flight_log(gust_log, setup):
     inside = std[gap, 2].max()
     before = std[(log.t >= 4.5) & (log.t < 5.0), 2].mean()
     after = std[(log.t >= 6.0) & (log.t < 6.5), 2].mean()
-    assert inside > 2 * before and inside > 2 * after  # measured 0.105 against ~0.025
+    assert inside > 2 * before and inside > 2 * after  # measured 0.062 against 0.026
     k = int(np.argmax(std[gap, 2]))
     assert 0.3 < k / gap.sum() < 0.7  # mid-gap
     err = np.abs(est.wind - log.wind_true)[gap]
