@@ -141,9 +141,14 @@ def test_joint_config_errors_name_the_key():
     cfg["accel_sigma_mps2"] = 0.05
     ok = AccelFilterConfig.from_config(cfg, (0.1,) * 12)
     assert isinstance(ok.joint, JointConfig) and len(ok.joint.process_sigma) == 9
-    cfg["joint"] = {**cfg["joint"], "rate_sigma": 0.0}
+    assert ok.model_error_std == (0.0, 0.014, 0.004)  # the shipped error-bar floor
+    good = cfg["joint"]
+    cfg["joint"] = {**good, "rate_sigma": 0.0}
     with pytest.raises(ConfigError, match="estimator.joint.rate_sigma"):
         AccelFilterConfig.from_config(cfg, (0.1,) * 12)
+    for key, bad in (("tuned_passes", 0), ("model_error_std_mps", [0.0, -0.01, 0.0])):
+        with pytest.raises(ConfigError, match=f"estimator.{key}"):
+            AccelFilterConfig.from_config({**cfg, "joint": good, key: bad}, (0.1,) * 12)
     cfg["joint"] = "yes"
     with pytest.raises(ConfigError, match="estimator.joint"):
         AccelFilterConfig.from_config(cfg, (0.1,) * 12)
