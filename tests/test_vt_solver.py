@@ -5,10 +5,11 @@ float recursion of one flight equals the batched numpy one."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
-from flight_fixtures import short_flight
+from flight_fixtures import conf_yaml, short_flight
 
 from rotorwind.estimation.base import stack_logs
 from rotorwind.estimation.nn_model import network_model
@@ -61,6 +62,20 @@ def test_whole_flight_window_converges_in_a_few_sweeps(model, gappy):
     the 201 samples (the old entry-only linearisation: one sweep per ~85 samples of case 3)."""
     (e,) = VariationalEstimator(model, VTConfig()).estimate_batch(gappy)
     assert e.diagnostics["sweeps"] <= 10
+
+
+def test_shipped_tolerance_stays_near_the_tight_solution(model, gappy):
+    """The shipped VT (conf/estimator/vt.yaml: its tol_mps, window, metric, co-state) against
+    the sequential recursion, which needs no tolerance: within 1e-6 m/s (measured 4.9e-10 m/s
+    on this flight; case 3 against the old solver at tol 1e-11: 5.4e-10 m/s)."""
+    cfg = conf_yaml("estimator/vt.yaml")
+    cfg.update(accel_sigma_mps2=0.05, use_true_state=True)
+    shipped = VTConfig.from_config(cfg)
+    seq = dataclasses.replace(shipped, solver="sequential")
+    (par,) = VariationalEstimator(model, shipped).estimate_batch(gappy)
+    (ref,) = VariationalEstimator(model, seq).estimate_batch(gappy)
+    assert par.diagnostics["solver"] == "parallel"
+    assert np.abs(par.wind - ref.wind).max() < 1e-6
 
 
 def test_float_recursion_equals_numpy_recursion():

@@ -9,7 +9,7 @@ algebraic_gain: 0.01      # lam = gain * G for the algebraic form; assumed
 solver: auto              # auto (parallel below auto_batch flights, else sequential) | parallel (Newton waveform relaxation, same result) | sequential
 auto_batch: 8             # flights from which "auto" runs the sequential solver; measured (B=10: parallel 5.9 s, see README)
 window_samples: 5001       # samples in the parallel solver's sliding window; assumed (speed only: with the relinearisation after the first sweep the window converges as a whole, ~7 sweeps; case 3 (5001 samples), one process, loaded machine: 800 -> 50 sweeps, 5001 -> 7 sweeps, 0.40x the old solver's time; was 800 (100 / 200 / 400 / 800 -> 1.59 / 0.87 / 0.56 / 0.46 s, old solver))
-tol_mps: 1.0e-9           # m/s, parallel-solver convergence; assumed (speed only: case 3, 1e-11 -> 7 sweeps, 1e-9 -> 6, wind within 4e-12 m/s of the 1e-11 result)
+tol_mps: 1.0e-7           # m/s, parallel-solver convergence (largest change of a sweep); assumed (speed only: the change falls ~2 decades a sweep, so what is left is ~1e-9; case 3: 1e-11 -> 7 sweeps, 1e-9 -> 6, 1e-7 -> 5, wind within 4e-12 / 4e-12 / 5.4e-10 m/s of the old solver at 1e-11; tests/test_vt_solver.py)
 use_true_state: ${sensors.vt_uses_true_state}  # paper: all states observable exactly for the VT
 missing_true_state: measured  # a log without the true state (CSV, Parquet, real flight): measured (fall back, logged; estimate.npz records state_used) | error (refuse)
 metric: gauss_newton      # gradient (paper: lam' = J^T R^-1 r) | gauss_newton (lam' = kappa K^-1 J^T R^-1 r, beyond the paper); tuned on the tuning set, docs/tuning.md (study vt_refine_realistic)
