@@ -4,6 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN ?= runs/evaluate
+TEST_WORKERS ?= auto   # pytest-xdist processes (auto = one per core)
 
 .PHONY: install test evaluate bench lint format train
 
@@ -17,7 +18,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 test: $(STAMP)
-	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -q -n $(TEST_WORKERS) --durations=15
 
 evaluate: $(STAMP)
 	$(BIN)/python scripts/evaluate.py hydra.run.dir=$(RUN)
