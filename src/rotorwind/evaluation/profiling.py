@@ -190,6 +190,9 @@ def ab_vt(cfg, old_path, repeats: int = 3, batch=None, old_overrides=None) -> di
             network_model(params, old_coefs), old_vt.VTConfig.from_config(old_cfg)
         ),
     }
+    warm = [lg.slice(0.0, 1.0) for lg in logs[:2]]
+    for est in ests.values():  # untimed: each coefficient set builds its schedule on first use
+        estimate(est, warm)
     times, wind, sweeps = {"old": [], "new": []}, {}, {}
     for rep in range(repeats):
         for k in ("old", "new") if rep % 2 == 0 else ("new", "old"):
