@@ -47,7 +47,7 @@ from .nn_model import wind_jacobian
 COSTATES = ("literal", "leaky", "algebraic")
 # Sweeps after which a window sample's linearisation is taken afresh at its trajectory (the
 # parallel solver; speed only).  Measured on case 3 (50 s, 5001 samples, window over the
-# flight): () 14 sweeps (13.5 evaluations a sample), (1,) 7 sweeps (7.0 evaluations, 1.0
+# flight, tol 1e-11): () 14 sweeps (13.5 evaluations a sample), (1,) 7 sweeps (7.0 evaluations, 1.0
 # linearisation a sample), (1, 2) 7 sweeps (2.0 linearisations); with an 800-sample window
 # 85 / 50 / 47 sweeps; the old solver (J at entry only, 800 samples) 61 sweeps.
 RELINEARISE_AT = (1,)
@@ -306,8 +306,8 @@ class VariationalEstimator:
         once more at the trajectory of their first sweep, which is within a few cm/s of the
         solution (`RELINEARISE_AT`).  With that near-Newton linearisation the whole window
         converges together, by ~2 decades a sweep, so the window spans the flight by default:
-        ~7 sweeps for case 3 (50 s) where the entry linearisation alone converged front first,
-        ~85 samples a sweep, in ~60.
+        5-7 sweeps for case 3 (50 s; tol 1e-7 to 1e-11) where the entry linearisation alone
+        converged front first, ~85 samples a sweep, in ~60.
         """
         B, N = b.valid.shape
         rho, beta = self.cfg.recursion(b.dt)
