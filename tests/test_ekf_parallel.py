@@ -208,3 +208,21 @@ def test_solver_config():
     with pytest.raises(ConfigError, match="estimator.refresh_noise_floor"):
         EKFConfig.from_config({**cfg, "refresh_noise_floor": -3.0}, PAPER_STATE_SIGMA)
     assert parsed.refresh_noise_floor == cfg["refresh_noise_floor"] == 3.0
+
+
+@pytest.mark.parametrize("drift", [0.0, 3e-3, 2e-2])  # none; 11, gaps > band; 329
+def test_refresh_nodes_equal_the_sample_by_sample_rule(drift):
+    """The parallel solver's refresh finder (scan to the first, band test after it) against the
+    sequential filter's test applied sample by sample, with the reference reset at each one."""
+    from rotorwind.estimation.ekf_refresh import _refresh_nodes
+
+    rng = np.random.default_rng(3)
+    pts = np.cumsum(rng.normal(0.0, drift, (1200, 12)), 0) + rng.normal(0.0, 0.005, (1200, 12))
+    lin, scales = np.zeros(12), 0.5 + np.abs(rng.normal(1.0, 0.3, 12))
+    ref, point = [], lin
+    for k, p in enumerate(pts):
+        if np.max(np.abs(p - point) / scales) > 0.05:
+            ref.append(k)
+            point = p
+    assert _refresh_nodes(pts, lin, scales, 0.05) == ref
+    assert (len(ref) == 0) == (drift == 0.0)  # none without drift (noise <= 0.02 / 0.5 = 0.04)

@@ -34,25 +34,34 @@ def _refresh_nodes(pts, lin, scales, threshold, band: int = 16):
     """Indices into pts (M, 12) where the sequential test refreshes, starting from lin (12,).
 
     The test is the sequential filter's, max |pt - lin| / scales > threshold, with lin reset
-    to the point at each refresh.  Refreshes come every few samples: the test of every point
-    against the next `band` ones is one vectorised step, and the chain of refreshes then
-    only follows those offsets (scanning on where a gap is longer than the band)."""
+    to the point at each refresh.  Refreshes come every few samples once they start: from the
+    first one on, the test of every point against the next `band` ones is one vectorised
+    step, and the chain of refreshes then only follows those offsets (scanning on where a gap
+    is longer than the band).  Before the first one a scan suffices (most windows of a steady
+    flight have none: the band test there was most of this function's cost)."""
     M = len(pts)
-    ahead = sliding_window_view(np.concatenate([pts[1:], np.full((band, 12), np.nan)]), band, 0)
-    over = np.max(np.abs(ahead.swapaxes(1, 2) - pts[:, None]) / scales, -1) > threshold
-    step = np.where(over.any(1), over.argmax(1) + 1, 0)  # (M,) offset of the next, 0: > band
-    events, k = [], _scan(pts, 0, lin, scales, threshold)
+    k = _scan(pts, 0, lin, scales, threshold)
+    if k >= M:
+        return []
+    rest = pts[k:]
+    ahead = sliding_window_view(np.concatenate([rest[1:], np.full((band, 12), np.nan)]), band, 0)
+    over = np.max(np.abs(ahead.swapaxes(1, 2) - rest[:, None]) / scales, -1) > threshold
+    step = np.where(over.any(1), over.argmax(1) + 1, 0)  # offset of the next from k + j, 0: > band
+    events, k0 = [], k
     while k < M:
         events.append(k)
-        k = k + step[k] if step[k] else _scan(pts, k + 1 + band, pts[k], scales, threshold)
+        s = step[k - k0]
+        k = k + s if s else _scan(pts, k + 1 + band, pts[k], scales, threshold)
     return events
 
 
 def _scan(pts, start, lin, scales, threshold, chunk: int = 32):
-    """First index >= start where pts refreshes against lin (len(pts) if none)."""
+    """First index >= start where pts refreshes against lin (len(pts) if none); chunks double
+    (a refresh is usually near, a long steady stretch is then a few vectorised passes)."""
     while start < len(pts):
         block = np.max(np.abs(pts[start : start + chunk] - lin) / scales, axis=1) > threshold
         if block.any():
             return start + int(block.argmax())
         start += chunk
+        chunk *= 2
     return len(pts)
