@@ -161,7 +161,7 @@ def test_end_to_end_short_flight(name, gust_log, setup, tmp_path):
 
 def test_joint_stage_lowers_the_error(gust_log, setup):
     """The state-and-wind stage (the moment equations and the states' kinematics) against the
-    wind-only smoother on the same log: measured 3-D rmse 0.0214 against 0.0239 m/s."""
+    wind-only smoother on the same log: measured 3-D rmse 0.0213 against 0.0239 m/s."""
     params, sensors, coefs = setup
     rmse = []
     for passes in (0, 2):
@@ -194,7 +194,7 @@ def test_dropout_in_a_flight_log(gust_log, setup):
     inside = std[gap, 2].max()
     before = std[(log.t >= 4.5) & (log.t < 5.0), 2].mean()
     after = std[(log.t >= 6.0) & (log.t < 6.5), 2].mean()
-    assert inside > 2 * before and inside > 2 * after  # measured 0.062 against 0.026
+    assert inside > 2 * before and inside > 2 * after  # measured 0.061 against 0.026
     k = int(np.argmax(std[gap, 2]))
     assert 0.3 < k / gap.sum() < 0.7  # mid-gap
     err = np.abs(est.wind - log.wind_true)[gap]

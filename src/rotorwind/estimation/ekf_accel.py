@@ -44,6 +44,8 @@ class JointConfig:
     of the initial body states in units of their sensor std."""
 
     passes: int = 2
+    presmooth_samples: int = 1  # odd: centred moving average of the measured state that pass 1
+    # is linearised at (1: the measured state itself)
     velocity_sigma: float = 0.003
     angle_sigma: float = 1.0e-4
     rate_sigma: float = 0.003
@@ -60,8 +62,12 @@ class JointConfig:
         cfg = config.to_plain(cfg)
         if not isinstance(cfg, dict):
             raise ConfigError(prefix.rstrip("."), f"expected a mapping, got {cfg!r}")
+        window = int(config.number(cfg, "presmooth_samples", prefix, lo=1))
+        if window % 2 == 0:
+            raise ConfigError(prefix + "presmooth_samples", f"must be odd (centred), got {window}")
         return cls(
             passes=int(config.number(cfg, "passes", prefix, lo=0)),
+            presmooth_samples=window,
             **{
                 k: config.positive(cfg, k, prefix)
                 for k in ("velocity_sigma", "angle_sigma", "rate_sigma", "prior_factor")

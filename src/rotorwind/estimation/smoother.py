@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from scipy.ndimage import uniform_filter1d
 
 from ..errors import RotorwindError
 from ..mathops import unpack
@@ -149,6 +150,9 @@ class WindSmoother(AccelKalmanFilter):
         theta = np.array(list(info["wind_params"].values()))
         disc = discretise(info["wind_model"], theta[None], dt, info["airspeed_mps"], self.cfg.prior)
         x_bar, changes, ut = x.copy(), [], torch.as_tensor(u)
+        # Pass 1 is linearised at a lightly averaged state: at the raw measurement, the sensor
+        # noise enters the linearisation point (a second-order bias a second pass removes).
+        x_bar[:, STATES] = uniform_filter1d(x[:, STATES], jcfg.presmooth_samples, 0, mode="nearest")
         for p in range(jcfg.passes):
             lin = linearise_dynamics(
                 self.model, torch.as_tensor(x_bar), ut, torch.as_tensor(w), self.cfg.chunk
