@@ -2,7 +2,7 @@
 
 Co-state pair, discretised at the log rate (sample n, step dt):
 
-    G_n     = (dg/dw)^T R^-1 (z_n - g_NN(x_n, u_n, w_n))     one reverse-mode VJP, never a Jacobian
+    G_n     = (dg/dw)^T R^-1 (z_n - g_NN(x_n, u_n, w_n))     one reverse-mode VJP (autograd)
     lam_n+1 = rho lam_n + beta G_n
     w_n+1   = w_n + dt a_MAX tanh(|lam_n+1|) lam_n+1 / |lam_n+1|
 
@@ -14,7 +14,8 @@ with the co-state form selecting (rho, beta):
 
 The update of lam before w is the symplectic (semi-implicit) Euler scheme: it neither adds nor
 removes energy from the literal oscillator, so the comparison of the forms is not coloured by
-the integrator.  One g evaluation and one VJP per sample.  A sample with any non-finite input
+the integrator.  One g evaluation and one VJP per sample (the parallel solver forms G from
+the three autograd rows of J on the sweeps that take J anyway).  A sample with any non-finite input
 (a dropout) freezes both lam and w: the estimate is held through the gap.
 
 Two solvers give the same discrete solution:
