@@ -111,8 +111,10 @@ def stack_logs(
         logs = [logs]
     if not logs:
         raise LogFormatError("no flight log given")
-    for log in logs:
-        log.validate(allow_nan=True)
+    first = logs[0]
+    for log in logs:  # t and meta shared with the first log (noisy copies): checked once
+        shared = log is not first and log.t is first.t and log.meta is first.meta
+        log.validate(allow_nan=True, time_and_meta=not shared)
     t = logs[0].t
     if t.size < 3:
         raise LogFormatError(f"field 't': need at least 3 samples, got {t.size}")
@@ -126,7 +128,7 @@ def stack_logs(
             f"{dt:.6g} s); resample the log onto a uniform grid (see rotorwind.flight.logio)"
         )
     for j, log in enumerate(logs[1:], 1):
-        if log.t.shape != t.shape or not np.allclose(log.t, t, rtol=0, atol=1e-9):
+        if log.t is not t and (log.t.shape != t.shape or not np.allclose(log.t, t, 0, 1e-9)):
             raise LogFormatError(f"batched logs must share one time axis; log {j} differs")
 
     def cat(name):

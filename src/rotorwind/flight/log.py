@@ -116,18 +116,22 @@ class FlightLog:
         return {k: getattr(self, k) for k in ARRAY_FIELDS if getattr(self, k) is not None}
 
     # ----------------------------------------------------------------------------- validation
-    def validate(self, allow_nan: bool = False) -> FlightLog:
+    def validate(self, allow_nan: bool = False, time_and_meta: bool = True) -> FlightLog:
         """Check shapes, the time axis and finiteness; return self.
 
         Raises LogFormatError naming the field and the first bad row/column.  ``allow_nan``
         lets NaN (dropouts) through in every array but ``t``; infinities are always errors.
+        ``time_and_meta=False`` skips ``t`` and ``meta`` (a batch whose logs share those very
+        objects checks them once: ~0.3 ms a log, a tenth of a 1000-flight batched VT).
         """
-        self._check_time()
+        if time_and_meta:
+            self._check_time()
         for name, value in self.arrays().items():
             if name != "t":
                 self._check_shape(name, value)
                 self._check_finite(name, value, allow_nan)
-        _meta_json(self.meta)
+        if time_and_meta:
+            _meta_json(self.meta)
         return self
 
     def _check_time(self) -> None:
