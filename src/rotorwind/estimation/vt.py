@@ -52,6 +52,11 @@ COSTATES = ("literal", "leaky", "algebraic")
 # linearisation a sample), (1, 2) 7 sweeps (2.0 linearisations); with an 800-sample window
 # 85 / 50 / 47 sweeps; the old solver (J at entry only, 800 samples) 61 sweeps.
 RELINEARISE_AT = (1,)
+# Flight-samples per chunk of the zero-wind metric pass (speed only; results are per sample).
+# One forward and three reverse passes over 100,100 samples (case 3, 10 s x 100 copies) in
+# one process: 2.9-3.4 s in one chunk, 2.1 s in chunks of 20,020, 1.8-2.7 s of 5,005, 2.5-3.5 s
+# of 2,002 (load ~6): large chunks fall out of cache, small ones pay the per-op cost.
+METRIC_CHUNK = 20_000
 METRICS = ("gradient", "gauss_newton")
 SOLVERS = ("sequential", "parallel", "auto")
 MISSING_TRUE_STATE = ("measured", "error")
@@ -238,11 +243,14 @@ class VariationalEstimator:
         G0, _, r0 = self._from_jacobian(J, (z - g).detach())
         return (*out, G0, r0)
 
-    def _preconditioner_chunked(self, x, u, z=None, samples: int = 100_000):
-        """`_preconditioner` over (B, N) inputs in chunks of time, to bound memory."""
+    def _preconditioner_chunked(self, x, u, z=None, samples: int = METRIC_CHUNK):
+        """`_preconditioner` over (B, N) inputs in equal chunks of time of <= `samples`
+        flight-samples (for memory, and for speed: `METRIC_CHUNK`)."""
         if self.cfg.metric != "gauss_newton":
             return (None, None) if z is None else (None, None, None, None)
-        step = max(1, samples // x.shape[0])
+        B, N = x.shape[:2]
+        chunks = max(1, -(-B * N // samples))  # ceil: no short tail chunk of its own
+        step = max(1, -(-N // chunks))
         parts = [
             self._preconditioner(
                 x[:, i : i + step], u[:, i : i + step], None if z is None else z[:, i : i + step]
@@ -281,19 +289,20 @@ class VariationalEstimator:
         lam = np.zeros((B, 3))
         w = np.zeros((B, 3))
         out = np.zeros((B, N, 3))
-        rnorm = np.zeros((B, N))
+        resid = torch.empty(B, N, 3, dtype=torch.float64)  # norms once, after the loop
         valid = b.valid.numpy()
         P_all = self._preconditioner_chunked(x, u)[0]  # data-only: one batched pass, not per step
         for n in range(N):
             out[:, n] = w
             P = None if P_all is None else P_all[:, n]
-            G, _, r = self._forcing(x[:, n], u[:, n], z[:, n], torch.from_numpy(w), P, False)
-            rnorm[:, n] = r.norm(dim=-1).numpy()
+            G, _, resid[:, n] = self._forcing(
+                x[:, n], u[:, n], z[:, n], torch.from_numpy(w), P, False
+            )
             ok = valid[:, n : n + 1]
             lam_new = rho * lam + beta * G
             lam = np.where(ok, lam_new, lam)
             w = np.where(ok, w + b.dt * _accel_dir(lam, self.cfg.a_max), w)
-        return out, rnorm, {"sweeps": N}
+        return out, resid.norm(dim=-1).numpy(), {"sweeps": N}
 
     def _parallel(self, b: Batch, x, u, z):
         """Newton waveform relaxation on a window sliding along the flight.

@@ -149,12 +149,15 @@ def _old_vt_module(path):
     return module
 
 
-def ab_vt(cfg, old_path, repeats: int = 3, batch=None, old_overrides=None) -> dict:
+def ab_vt(
+    cfg, old_path, repeats: int = 3, batch=None, old_overrides=None, old_layout: bool = True
+) -> dict:
     """Wall times [s] of this VT and an older vt.py (`old_path`) on the bench flight,
     interleaved in one process (ABBA...), their median ratio and the largest wind difference
     [m/s].  The old one runs on the stacked-bmm network layout it had (`_BLOCK_DIAG_MAX = 0`)
     and with `old_overrides` of the VT config (its window and tolerance).  batch: (flights,
-    seconds) for the batched VT on noisy copies of the flight's first seconds instead."""
+    seconds) for the batched VT on noisy copies of the flight's first seconds instead.
+    old_layout=False: both on today's network layout (an A/B of vt.py alone)."""
     import numpy as np
     import torch
 
@@ -174,7 +177,8 @@ def ab_vt(cfg, old_path, repeats: int = 3, batch=None, old_overrides=None) -> di
     log = fly(Setup.from_config(cfg), progress=False).log
     logs = [log] if batch is None else noisy_copies(log.slice(0, batch[1]), sensors, batch[0])
     new_coefs = export.load_coefficient_set(None, params)
-    keep, export._BLOCK_DIAG_MAX = export._BLOCK_DIAG_MAX, 0
+    keep = export._BLOCK_DIAG_MAX
+    export._BLOCK_DIAG_MAX = 0 if old_layout else keep
     try:
         old_coefs = export.load_coefficient_set(None, params)
         for group in export.GROUPS:  # fill the folded cache with the old layout
@@ -228,16 +232,19 @@ def main(argv) -> None:
         repeats = int(argv[3]) if len(argv) > 3 else 3
         print(json.dumps(ab_networks(bench_config(), names, repeats), indent=1))
         return
-    if len(argv) > 2 and argv[1] == "--ab-vt":  # OLD_VT.py [repeats] [flights,s | -] [overrides]
+    # --ab-vt OLD_VT.py [repeats] [flights,s | -] [overrides]: OLD_VT.py with 0fe74ab's settings
+    # and network layout; --ab-vt-same: with today's settings and layout (vt.py alone)
+    if len(argv) > 2 and argv[1] in ("--ab-vt", "--ab-vt-same"):
         repeats = int(argv[3]) if len(argv) > 3 else 3
         batch = None
         if len(argv) > 4 and argv[4] != "-":
             n, seconds = argv[4].split(",")
             batch = (int(n), float(seconds))
         # the old VT's own settings at 0fe74ab (window 800, tol 1e-11): conf/estimator/vt.yaml
-        old = {"window_samples": 800, "tol_mps": 1e-11}
+        same = argv[1] == "--ab-vt-same"
+        old = None if same else {"window_samples": 800, "tol_mps": 1e-11}
         cfg = bench_config(argv[5:])  # e.g. case=case1 case.duration_s=20
-        print(json.dumps(ab_vt(cfg, argv[2], repeats, batch, old), indent=1))
+        print(json.dumps(ab_vt(cfg, argv[2], repeats, batch, old, not same), indent=1))
         return
     path = argv[1] if len(argv) > 1 else "profile.json"
     flights = int(argv[2]) if len(argv) > 2 else 100

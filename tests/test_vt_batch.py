@@ -1,0 +1,53 @@
+"""The batched VT (sequential solver over many flights, issue 14): flights do not interact, so
+a batch gives each flight's own solution; the zero-wind metric pass in chunks of time gives
+the one-chunk values; residuals are those of the per-step recursion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from flight_fixtures import short_flight
+
+from rotorwind.estimation.base import hold_last, stack_logs
+from rotorwind.estimation.nn_model import network_model
+from rotorwind.estimation.vt import VariationalEstimator, VTConfig
+from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
+from rotorwind.vehicle.params import default_vehicle
+
+
+@pytest.fixture(scope="module")
+def estimator():
+    params = default_vehicle()
+    model = network_model(params, AnalyticCoefficientSet(params))
+    return VariationalEstimator(model, VTConfig(solver="sequential"))
+
+
+@pytest.fixture(scope="module")
+def logs():
+    winds = ([1.0, 1.0, -1.0], [-2.0, 0.5, 0.0], [0.0, -1.5, 0.5])
+    return [
+        short_flight(1.0, {"mean_mps": w}, noise=True, seed=s) for s, w in enumerate(winds, start=4)
+    ]
+
+
+def test_batch_gives_each_flights_own_solution(estimator, logs):
+    batch = estimator.estimate_batch(stack_logs(logs, "state_true", "accel"))
+    for log, est in zip(logs, batch, strict=True):
+        own = estimator.estimate_batch(stack_logs(log, "state_true", "accel"))[0]
+        # measured 0 m/s and 0 m/s^2 (per-sample arithmetic); 1e-12 leaves room for BLAS
+        # blocking that depends on the batch size
+        np.testing.assert_allclose(est.wind, own.wind, rtol=0, atol=1e-12)
+        rms = est.diagnostics["residual_rms_mps2"]
+        assert rms == pytest.approx(own.diagnostics["residual_rms_mps2"], rel=1e-12)
+    assert np.abs(batch[0].wind - batch[1].wind).max() > 0.1  # the flights differ
+
+
+@pytest.mark.parametrize("samples", [1, 7, 250])
+def test_metric_pass_in_chunks_equals_one_chunk(estimator, logs, samples):
+    b = stack_logs(logs, "state_true", "accel")
+    x, u, z = (hold_last(v, b.valid) for v in (b.state, b.controls, b.meas))
+    whole = estimator._preconditioner_chunked(x, u, z, samples=10**9)
+    parts = estimator._preconditioner_chunked(x, u, z, samples=samples)
+    for a, c in zip(whole, parts, strict=True):
+        assert a.shape == c.shape
+        np.testing.assert_allclose(c.numpy(), a.numpy(), rtol=1e-13, atol=1e-13)
