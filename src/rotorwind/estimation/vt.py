@@ -292,12 +292,13 @@ class VariationalEstimator:
         resid = torch.empty(B, N, 3, dtype=torch.float64)  # norms once, after the loop
         valid = b.valid.numpy()
         P_all = self._preconditioner_chunked(x, u)[0]  # data-only: one batched pass, not per step
+        # time-major copies: a step's (B, m) inputs contiguous, not strided N m apart
+        xs, us, zs = (v.transpose(0, 1).contiguous() for v in (x, u, z))
+        Ps = None if P_all is None else P_all.transpose(0, 1).contiguous()
         for n in range(N):
             out[:, n] = w
-            P = None if P_all is None else P_all[:, n]
-            G, _, resid[:, n] = self._forcing(
-                x[:, n], u[:, n], z[:, n], torch.from_numpy(w), P, False
-            )
+            P = None if Ps is None else Ps[n]
+            G, _, resid[:, n] = self._forcing(xs[n], us[n], zs[n], torch.from_numpy(w), P, False)
             ok = valid[:, n : n + 1]
             lam_new = rho * lam + beta * G
             lam = np.where(ok, lam_new, lam)
