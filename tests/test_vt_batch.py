@@ -34,8 +34,7 @@ def test_batch_gives_each_flights_own_solution(estimator, logs):
     batch = estimator.estimate_batch(stack_logs(logs, "state_true", "accel"))
     for log, est in zip(logs, batch, strict=True):
         own = estimator.estimate_batch(stack_logs(log, "state_true", "accel"))[0]
-        # measured 0 m/s and 0 m/s^2 (per-sample arithmetic); 1e-12 leaves room for BLAS
-        # blocking that depends on the batch size
+        # measured <= 2.8e-17 m/s and rms equal (BLAS blocking depends on the batch size)
         np.testing.assert_allclose(est.wind, own.wind, rtol=0, atol=1e-12)
         rms = est.diagnostics["residual_rms_mps2"]
         assert rms == pytest.approx(own.diagnostics["residual_rms_mps2"], rel=1e-12)
@@ -50,4 +49,5 @@ def test_metric_pass_in_chunks_equals_one_chunk(estimator, logs, samples):
     parts = estimator._preconditioner_chunked(x, u, z, samples=samples)
     for a, c in zip(whole, parts, strict=True):
         assert a.shape == c.shape
+        # measured <= 1.3e-16 of the largest value (1-sample chunks), 0 for 7 and 250
         np.testing.assert_allclose(c.numpy(), a.numpy(), rtol=1e-13, atol=1e-13)
