@@ -51,3 +51,16 @@ def test_metric_pass_in_chunks_equals_one_chunk(estimator, logs, samples):
         assert a.shape == c.shape
         # measured <= 1.3e-16 of the largest value (1-sample chunks), 0 for 7 and 250
         np.testing.assert_allclose(c.numpy(), a.numpy(), rtol=1e-13, atol=1e-13)
+
+
+def test_batch_equals_the_parallel_solver_of_each_flight(estimator, logs):
+    """An independent path: the parallel solver (window sweeps, no per-step loop) converged
+    tightly on each flight alone gives the batched sequential wind to well within 1e-9 m/s."""
+    batch = estimator.estimate_batch(stack_logs(logs, "state_true", "accel"))
+    parallel = VariationalEstimator(estimator.model, VTConfig(solver="parallel", tol=1e-13))
+    for log, est in zip(logs, batch, strict=True):
+        own = parallel.estimate_batch(stack_logs(log, "state_true", "accel"))[0]
+        # measured <= 2.8e-16 m/s (5-7 sweeps), residual rms to 8.9e-15 relative
+        np.testing.assert_allclose(est.wind, own.wind, rtol=0, atol=1e-12)
+        rms = est.diagnostics["residual_rms_mps2"]
+        assert rms == pytest.approx(own.diagnostics["residual_rms_mps2"], rel=1e-12)
