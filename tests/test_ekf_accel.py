@@ -13,6 +13,7 @@ from rotorwind.estimation.ekf_accel import AccelFilterConfig
 from rotorwind.estimation.likelihood_tuning import TuningConfig, maximise
 from rotorwind.estimation.linear_gaussian import (
     PseudoMeasurements,
+    innovation_loglik_sequential,
     kalman_filter,
     kalman_filter_sequential,
     rts_smoother,
@@ -114,6 +115,24 @@ def test_parallel_scan_equals_sequential_recursion(model):
     xs2, Ps2 = rts_smoother_sequential(d, b)
     assert np.abs(xs - xs2).max() <= 1e-9 * max(1.0, np.abs(xs2).max())
     assert np.abs(Ps - Ps2).max() <= 1e-9 * np.abs(Ps2).max()
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_tuning_loglik_equals_the_sequential_filters(model):
+    """The tuning's loglik-only recursion is the sequential filter's likelihood (issue 14)."""
+    rng = np.random.default_rng(5)
+    M = 400
+    A = rng.standard_normal((M, 3, 3)) * 0.01
+    R = 0.01 * np.eye(3) + A @ np.swapaxes(A, 1, 2)
+    ok = np.ones(M, bool)
+    ok[100:130] = False
+    pm = PseudoMeasurements(rng.standard_normal((M, 3)) * 0.3, R, ok, 10)
+    theta = np.array([THETA[model]] * 3) * [[1.0], [3.0], [0.3]]
+    d = discretise(model, theta, 0.1, 30.0)
+    ll = innovation_loglik_sequential(d, pm)
+    # measured: 0.0 on all four models (same recursion; innovations kept instead of
+    # re-predicted from the filtered states)
+    np.testing.assert_allclose(ll, kalman_filter_sequential(d, pm).loglik, rtol=1e-12)
 
 
 def test_covariance_grows_in_a_dropout_and_shrinks_when_it_ends():

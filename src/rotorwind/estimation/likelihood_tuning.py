@@ -23,7 +23,7 @@ import numpy as np
 
 from .. import config
 from ..errors import ConfigError
-from .linear_gaussian import PseudoMeasurements, kalman_filter_sequential
+from .linear_gaussian import PseudoMeasurements, innovation_loglik_sequential
 from .wind_process import MODELS, Prior, discretise, parameter_names
 
 #: log10 bounds of each kind of parameter (natural units): process intensities, stds, times.
@@ -85,7 +85,7 @@ def _bounds(model: str) -> np.ndarray:
 def loglik(model: str, theta, pm: PseudoMeasurements, dt: float, airspeed: float, prior: Prior):
     """Innovation log-likelihood (K,) of K parameter sets theta (K, d) on pseudo-measurements
     pm taken every dt [s]."""
-    return kalman_filter_sequential(discretise(model, theta, dt, airspeed, prior), pm).loglik
+    return innovation_loglik_sequential(discretise(model, theta, dt, airspeed, prior), pm)
 
 
 def maximise(model, start, pm, dt, airspeed, prior, cfg: TuningConfig) -> dict:

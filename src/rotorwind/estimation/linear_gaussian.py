@@ -22,6 +22,10 @@ from .wind_process import Discrete
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 _MAX_COND = 1e12  # a block whose information is this ill-conditioned carries no measurement
+try:  # the gufunc np.linalg.inv calls (numpy >= 1.8); its absence only costs speed
+    from numpy.linalg._umath_linalg import inv as _INV
+except ImportError:  # pragma: no cover
+    _INV = None
 
 
 @dataclass
@@ -54,6 +58,19 @@ def pseudo_measurements(J, resid, Rn, w_bar, ok, block: int = 1) -> PseudoMeasur
     R = np.linalg.inv(lam_safe)
     m = np.einsum("nij,nj->ni", R, eta)
     return PseudoMeasurements(m, R, good, block)
+
+
+def _solve(a, b):
+    """np.linalg.solve(a, b) on stacks of small matrices.  torch's batched LU is 2-2.5x faster
+    at n = 8-17 but moves the case-3 wind by 3e-8 m/s (round-off amplified by the 50 s
+    problem; docs/profile.md, "Smoother"), beyond the 1e-9 m/s kept here, so numpy stays."""
+    return np.linalg.solve(a, b)
+
+
+def _inv3(S):
+    """np.linalg.inv of a stack without its Python wrapper (same LAPACK gufunc, same bits;
+    ~40 % of the wrapper's cost on (K, 3, 3) in the tuning's per-step loop)."""
+    return _INV(S, signature="d->d") if _INV is not None else np.linalg.inv(S)
 
 
 def _T(a):
@@ -113,6 +130,35 @@ def kalman_filter_sequential(model: Discrete, pm: PseudoMeasurements) -> FilterR
     return _finish(model, pm, xf, Pf)
 
 
+def innovation_loglik_sequential(model: Discrete, pm: PseudoMeasurements) -> np.ndarray:
+    """The innovation log-likelihood (K,) of `kalman_filter_sequential` alone (the tuning's
+    objective): the same recursion, keeping each step's innovation and its covariance instead
+    of the states (no `_finish`)."""
+    F, Q, C = model.F, model.Q, model.C
+    K, n = F.shape[0], F.shape[-1]
+    M = len(pm.m)
+    es, Ss = np.zeros((M, K, 3)), np.broadcast_to(np.eye(3), (M, K, 3, 3)).copy()
+    x, P = np.zeros((K, n, 1)), model.P0.copy()
+    Ft, Ct = _T(F).copy(), _T(C).copy()
+    m, R = pm.m[..., None], pm.R
+    ok = pm.ok.tolist()
+    for k in range(M):
+        if k:
+            x = F @ x
+            P = F @ P @ Ft + Q
+        if ok[k]:
+            PCt = P @ Ct
+            S = C @ PCt + R[k]
+            e = m[k] - C @ x
+            G = PCt @ _inv3(S)
+            x = x + G @ e
+            P = P - G @ _T(PCt)
+            if k % 16 == 0:  # keep P symmetric against round-off
+                P = _sym(P)
+            es[k], Ss[k] = e[..., 0], S
+    return innovation_loglik(es, Ss, pm.ok)
+
+
 def _filter_op(a, b):
     """(A, b, C, eta, J) of a (earlier) then b (later): Sarkka & Garcia-Fernandez 2021, Lemma 8."""
     Ai, bi, Ci, ei, Ji = a
@@ -120,7 +166,7 @@ def _filter_op(a, b):
     n = Ai.shape[-1]
     Y = np.eye(n) + Jj @ Ci  # (I + C_i J_j)^T
     rhs = np.concatenate([_T(Aj), (ej - (Jj @ bi[..., None])[..., 0])[..., None], Jj @ Ai], -1)
-    Z = np.linalg.solve(Y, rhs)
+    Z = _solve(Y, rhs)
     AjM = _T(Z[..., :n])  # A_j (I + C_i J_j)^-1
     AiT = _T(Ai)
     return (
@@ -156,7 +202,7 @@ def kalman_filter(model: Discrete, pm: PseudoMeasurements) -> FilterResult:
     Fk = np.concatenate([np.zeros((1, K, n, n)), np.broadcast_to(F, (M - 1, K, n, n))])
     H = np.broadcast_to(C, (M, K, 3, n))
     S = H @ Pm @ _T(H) + pm.R[:, None]
-    Sinv_H = np.linalg.solve(S, H)  # S^-1 H
+    Sinv_H = _solve(S, H)  # S^-1 H
     G = Pm @ _T(Sinv_H)  # gain
     IKH = np.eye(n) - G @ H
     y = pm.m[:, None, :, None]
@@ -164,7 +210,7 @@ def kalman_filter(model: Discrete, pm: PseudoMeasurements) -> FilterResult:
     b = np.where(ok[..., 0], (G @ y)[..., 0], 0.0)
     Cm = np.where(ok, _sym(IKH @ Pm), Pm)
     FtHt = _T(Fk) @ _T(H)
-    eta = np.where(ok[..., 0], (FtHt @ np.linalg.solve(S, y))[..., 0], 0.0)
+    eta = np.where(ok[..., 0], (FtHt @ _solve(S, y))[..., 0], 0.0)
     J = np.where(ok, FtHt @ Sinv_H @ Fk, 0.0)
     _, xf, Pf, _, _ = prefix_scan((A, b, Cm, eta, J), _filter_op, _filter_identity(n, K))
     return _finish(model, pm, xf, _sym(Pf))
@@ -175,13 +221,13 @@ def innovation_loglik(e, S, ok) -> np.ndarray:
     sel = np.flatnonzero(ok)
     e, S = e[sel], S[sel]
     _, logdet = np.linalg.slogdet(S)
-    quad = np.einsum("mki,mki->mk", e, np.linalg.solve(S, e[..., None])[..., 0])
+    quad = np.einsum("mki,mki->mk", e, _solve(S, e[..., None])[..., 0])
     return -0.5 * (quad + logdet + 3 * LOG_2PI).sum(0)
 
 
 def _smoother_elements(model: Discrete, fr: FilterResult):
     """(E, g, L) of each step: the backward kernel p(s_k | s_k+1, y_0..k)."""
-    E = _T(np.linalg.solve(fr.Pp[1:], model.F @ fr.Pf[:-1]))  # Pf F^T Pp+^-1
+    E = _T(_solve(fr.Pp[1:], model.F @ fr.Pf[:-1]))  # Pf F^T Pp+^-1
     g = fr.xf[:-1] - (E @ fr.xp[1:, ..., None])[..., 0]
     L = _sym(fr.Pf[:-1] - E @ fr.Pp[1:] @ _T(E))
     zero = np.zeros_like(E[:1])
@@ -264,7 +310,7 @@ def decorrelate(model: TimeVarying, cross: np.ndarray) -> TimeVarying:
     s_n+1 = F s + b + e + K (y - H s - v) with K = cross R^-1 is the same equation (the bracket
     is zero); its noise e - K v has covariance Q - K cross^T and is independent of v_n.
     """
-    K = _T(np.linalg.solve(model.R, _T(cross)))  # cross R^-1 (R symmetric)
+    K = _T(_solve(model.R, _T(cross)))  # cross R^-1 (R symmetric)
     K = np.where(model.ok[:, None, None], K, 0.0)
     return TimeVarying(
         F=model.F - K @ model.H,
@@ -339,7 +385,7 @@ def tv_filter_scan(model: TimeVarying):
     u = np.concatenate([model.m0[None], model.b[:-1]])
     H, R = model.H, model.R
     S = H @ Pm @ _T(H) + R
-    Sinv_H = np.linalg.solve(S, H)
+    Sinv_H = _solve(S, H)
     G = Pm @ _T(Sinv_H)
     IKH = np.eye(n) - G @ H
     r = model.y - (H @ u[..., None])[..., 0]  # measurement less the offset's prediction
@@ -347,7 +393,7 @@ def tv_filter_scan(model: TimeVarying):
     b = u + np.where(ok[..., 0], (G @ r[..., None])[..., 0], 0.0)
     C = np.where(ok, _sym(IKH @ Pm), Pm)
     FtHt = _T(Fk) @ _T(H)
-    eta = np.where(ok[..., 0], (FtHt @ np.linalg.solve(S, r[..., None]))[..., 0], 0.0)
+    eta = np.where(ok[..., 0], (FtHt @ _solve(S, r[..., None]))[..., 0], 0.0)
     J = np.where(ok, FtHt @ Sinv_H @ Fk, 0.0)
     elems = tuple(a[:, None] for a in (A, b, C, eta, J))  # a candidate axis for the operator
     _, xf, Pf, _, _ = prefix_scan(elems, _filter_op, _filter_identity(n, 1))
@@ -357,7 +403,7 @@ def tv_filter_scan(model: TimeVarying):
     Se = H @ Pp @ _T(H) + R
     sel = np.flatnonzero(model.ok)
     _, logdet = np.linalg.slogdet(Se[sel])
-    quad = np.einsum("mi,mi->m", e[sel], np.linalg.solve(Se[sel], e[sel, :, None])[..., 0])
+    quad = np.einsum("mi,mi->m", e[sel], _solve(Se[sel], e[sel, :, None])[..., 0])
     ll = -0.5 * float((quad + logdet + e.shape[1] * LOG_2PI).sum())
     return xf, Pf, xp, Pp, ll
 
@@ -365,7 +411,7 @@ def tv_filter_scan(model: TimeVarying):
 def tv_smoother_scan(model: TimeVarying):
     """`tv_smoother` with both passes as parallel scans: xs (N, n), Ps (N, n, n), loglik."""
     xf, Pf, xp, Pp, ll = tv_filter_scan(model)
-    E = _T(np.linalg.solve(Pp[1:], model.F[:-1] @ Pf[:-1]))  # Pf F^T Pp+^-1
+    E = _T(_solve(Pp[1:], model.F[:-1] @ Pf[:-1]))  # Pf F^T Pp+^-1
     g = xf[:-1] - (E @ xp[1:, :, None])[..., 0]
     L = _sym(Pf[:-1] - E @ Pp[1:] @ _T(E))
     E = np.concatenate([E, np.zeros_like(E[:1])])[::-1, None]
