@@ -10,7 +10,7 @@ from scipy import stats
 
 from rotorwind.errors import ConfigError
 from rotorwind.estimation.ekf_accel import AccelFilterConfig
-from rotorwind.estimation.likelihood_tuning import TuningConfig, maximise
+from rotorwind.estimation.likelihood_tuning import TuningConfig, maximise, tune
 from rotorwind.estimation.linear_gaussian import (
     PseudoMeasurements,
     innovation_loglik_sequential,
@@ -191,6 +191,23 @@ def test_likelihood_tuning_recovers_a_known_process_noise():
     d = discretise("random_walk", q_true[None], dt, 30.0)
     ll_true = kalman_filter(d, pm).loglik[0]
     assert 0 <= res["loglik"] - ll_true <= 0.5 * stats.chi2.ppf(0.99, 3)  # measured 0.99
+
+
+def test_joint_tuning_of_all_models_equals_each_models_own_search():
+    """`tune` runs the models' grid passes in one zero-padded filter: the same likelihoods
+    and choices as each model searched alone (issue 14; measured |d loglik| <= 3.4e-13, the
+    padded matmuls' round-off, and identical theta)."""
+    rng = np.random.default_rng(12)
+    dt, M, r = 0.1, 300, 0.01
+    _, pm = _simulate("integrated_random_walk", np.array([0.01, 0.002, 0.03]), dt, M, r, rng)
+    models = ("random_walk", "integrated_random_walk", "dryden")
+    start = {m: THETA[m] for m in models}
+    cfg = TuningConfig(models=models, start=start, passes=3)
+    _, _, table = tune(pm, dt, 30.0, Prior(), cfg)
+    for m in models:
+        alone = maximise(m, start[m], pm, dt, 30.0, Prior(), cfg)
+        assert table[m]["theta"] == alone["theta"]
+        assert table[m]["loglik"] == pytest.approx(alone["loglik"], rel=1e-13, abs=1e-9)
 
 
 def _cfg(**over):

@@ -24,7 +24,7 @@ import numpy as np
 from .. import config
 from ..errors import ConfigError
 from .linear_gaussian import PseudoMeasurements, innovation_loglik_sequential
-from .wind_process import MODELS, Prior, discretise, parameter_names
+from .wind_process import MODELS, Discrete, Prior, discretise, parameter_names
 
 #: log10 bounds of each kind of parameter (natural units): process intensities, stds, times.
 BOUNDS = {"q": (-9.0, 2.0), "sigma": (-3.0, 0.7), "time_s": (-0.5, 3.0), "scale_m": (0.5, 3.5)}
@@ -88,8 +88,10 @@ def loglik(model: str, theta, pm: PseudoMeasurements, dt: float, airspeed: float
     return innovation_loglik_sequential(discretise(model, theta, dt, airspeed, prior), pm)
 
 
-def maximise(model, start, pm, dt, airspeed, prior, cfg: TuningConfig) -> dict:
-    """Coordinate-grid ascent of the log-likelihood in log10 parameters (see module)."""
+def _ascent(model, start, cfg: TuningConfig):
+    """Coordinate-grid ascent of the log-likelihood in log10 parameters (see module), as a
+    generator: yields each pass's candidates (K, d) [log10], is sent their logliks (K,), and
+    returns the result (so that `tune` can run every model's pass in one filter)."""
     lo, hi = _bounds(model).T
     centre = np.clip(np.log10(np.asarray(start, dtype=float)), lo, hi)
     d = len(centre)
@@ -106,7 +108,7 @@ def maximise(model, start, pm, dt, airspeed, prior, cfg: TuningConfig) -> dict:
                 c[i] = np.clip(c[i] + o * span, lo[i], hi[i])
                 cands.append(c)
         cands = np.array(cands)
-        ll = loglik(model, 10.0**cands, pm, dt, airspeed, prior)
+        ll = yield cands
         evaluations += len(cands)
         k = int(np.argmax(ll))
         if ll[k] > best[0]:
@@ -119,19 +121,59 @@ def maximise(model, start, pm, dt, airspeed, prior, cfg: TuningConfig) -> dict:
         # centre (evaluated there); the best point seen is what is returned.
         centre = combined
         span *= cfg.shrink
-    ll = loglik(model, 10.0 ** centre[None], pm, dt, airspeed, prior)[0]
+    ll = (yield centre[None])[0]
     evaluations += 1
     if ll < best[0]:
         centre, ll = best[1], best[0]
     return {"theta": (10.0**centre).tolist(), "loglik": float(ll), "evaluations": evaluations}
 
 
+def _padded(discs: list[Discrete]) -> Discrete:
+    """The candidates of several models in one Discrete, each state padded with zero states
+    (F, Q, C, P0 zero there: they stay exactly 0 and add nothing to S or the likelihood)."""
+    n = max(d.F.shape[-1] for d in discs)
+
+    def pad(a, rows):
+        out = np.zeros((len(a), rows, n))
+        out[:, : a.shape[1], : a.shape[2]] = a
+        return out
+
+    fields = (("F", n), ("Q", n), ("C", 3), ("P0", n))
+    return Discrete(*(np.concatenate([pad(getattr(d, f), r) for d in discs]) for f, r in fields))
+
+
+def _run(ascents: dict, pm, dt, airspeed, prior) -> dict:
+    """Drive the models' ascents in lockstep: each round one filter over all their candidates
+    (the per-step cost is numpy call overhead, so 3 models cost ~1 filter, not 3)."""
+    results, cands = {}, {m: next(g) for m, g in ascents.items()}
+    while cands:
+        names = list(cands)
+        discs = [discretise(m, 10.0 ** cands[m], dt, airspeed, prior) for m in names]
+        ll = innovation_loglik_sequential(_padded(discs), pm)
+        parts = np.split(ll, np.cumsum([len(cands[m]) for m in names])[:-1])
+        cands = {}
+        for m, part in zip(names, parts, strict=True):
+            try:
+                cands[m] = ascents[m].send(part)
+            except StopIteration as stop:
+                results[m] = stop.value
+    return results
+
+
+def maximise(model, start, pm, dt, airspeed, prior, cfg: TuningConfig) -> dict:
+    """Coordinate-grid ascent of one model's log-likelihood in log10 parameters (see module):
+    {theta, loglik, evaluations}."""
+    return _run({model: _ascent(model, start, cfg)}, pm, dt, airspeed, prior)[model]
+
+
 def tune(pm: PseudoMeasurements, dt: float, airspeed: float, prior: Prior, cfg: TuningConfig):
     """Best model and parameters by BIC; returns (model, theta, table of every model)."""
     n_data = 3 * int(pm.ok.sum())
     table = {}
+    ascents = {m: _ascent(m, cfg.start[m], cfg) for m in cfg.models}
+    found = _run(ascents, pm, dt, airspeed, prior)
     for model in cfg.models:
-        res = maximise(model, cfg.start[model], pm, dt, airspeed, prior, cfg)
+        res = found[model]
         k = len(parameter_names(model))
         res["bic_score"] = res["loglik"] - 0.5 * k * np.log(max(n_data, 1))
         res["parameters"] = dict(zip(parameter_names(model), res["theta"], strict=True))
