@@ -4,6 +4,8 @@ the one-chunk values; residuals are those of the per-step recursion."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from flight_fixtures import short_flight
@@ -64,3 +66,30 @@ def test_batch_equals_the_parallel_solver_of_each_flight(estimator, logs):
         np.testing.assert_allclose(est.wind, own.wind, rtol=0, atol=1e-12)
         rms = est.diagnostics["residual_rms_mps2"]
         assert rms == pytest.approx(own.diagnostics["residual_rms_mps2"], rel=1e-12)
+
+
+@pytest.fixture(scope="module")
+def copies(logs):
+    """Three noisy copies of one flight: same true state and controls, own accelerometer."""
+    rng = np.random.default_rng(0)
+    base = logs[0]
+    return [
+        dataclasses.replace(base, accel=base.accel + 0.05 * rng.standard_normal(base.accel.shape))
+        for _ in range(3)
+    ]
+
+
+def test_metric_of_copies_computed_once_equals_every_flights_own(estimator, copies):
+    b = stack_logs(copies, "state_true", "accel")
+    x, u = (hold_last(v, b.valid) for v in (b.state, b.controls))
+    once = estimator._preconditioner_chunked(x, u)  # flight 0's, expanded
+    full = estimator._preconditioner(x, u)  # every flight's own
+    for a, c in zip(full, once, strict=True):
+        # measured 0 (equal), asserted to round-off: the chunking may differ
+        np.testing.assert_allclose(c.numpy(), a.numpy(), rtol=1e-13, atol=1e-13)
+    batch = estimator.estimate_batch(b)
+    for log, est in zip(copies, batch, strict=True):
+        own = estimator.estimate_batch(stack_logs(log, "state_true", "accel"))[0]
+        # measured <= 1.1e-16 m/s
+        np.testing.assert_allclose(est.wind, own.wind, rtol=0, atol=1e-12)
+    assert np.abs(batch[0].wind - batch[1].wind).max() > 1e-3  # the noise differs: 0.018

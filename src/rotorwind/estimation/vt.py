@@ -131,6 +131,11 @@ def _missing_true_state(cfg: dict, prefix: str) -> str:
     return value
 
 
+def _same_flights(v: torch.Tensor) -> bool:
+    """Whether every flight of a (B, N, m) batch has exactly the first one's values."""
+    return bool((v == v[:1]).all())
+
+
 def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
     """a_MAX tanh(|lam|) lam / |lam| (zero at lam = 0), for (B, 3) arrays."""
     n = np.sqrt((lam * lam).sum(-1, keepdims=True))
@@ -249,6 +254,11 @@ class VariationalEstimator:
         if self.cfg.metric != "gauss_newton":
             return (None, None) if z is None else (None, None, None, None)
         B, N = x.shape[:2]
+        if z is None and B > 1 and _same_flights(x) and _same_flights(u):
+            # Noisy copies of one flight read through its true state (the batched bench, a
+            # sensor-noise ensemble): the metric is data-only, so one flight's serves all.
+            one = self._preconditioner_chunked(x[:1], u[:1], None, samples)
+            return tuple(t.expand(B, *t.shape[1:]) for t in one)
         chunks = max(1, -(-B * N // samples))  # ceil: no short tail chunk of its own
         step = max(1, -(-N // chunks))
         parts = [
