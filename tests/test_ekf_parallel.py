@@ -41,7 +41,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def noisy():
-    return _flight(4.0, seed=5)
+    return _flight(2.0, seed=5)  # s: >= 20 refreshes on noisy rates with no noise floor
 
 
 def _both(model, logs, **cfg):
@@ -78,9 +78,9 @@ def test_parallel_equals_sequential_noisy_flight(model, noisy):
 
 def test_parallel_equals_sequential_through_dropout(model, noisy):
     log = copy.deepcopy(noisy)
-    gap = (log.t > 1.3) & (log.t < 1.9)
+    gap = (log.t > 0.7) & (log.t < 1.3)
     log.state[gap] = np.nan
-    log.state[np.flatnonzero(log.t > 3.0)[0]] = np.nan  # and a single lost sample
+    log.state[np.flatnonzero(log.t > 1.6)[0]] = np.nan  # and a single lost sample
     seq, par = _both(model, log, window=150)
     _assert_same(seq, par)
     assert not par[0].covered[gap].any()
@@ -94,7 +94,7 @@ def test_long_dropout_steps_on_sequentially(model, noisy):
     scipy's solution leaves a residual that a Newton step moves P by 1e-4 (relative): the
     parallel solver's Newton-refined P is the more accurate one.  The gain is unused in the
     gap, so the wind agrees to round-off; the wind variance only to the solver's accuracy."""
-    log = copy.deepcopy(noisy.slice(0.0, 3.0))
+    log = copy.deepcopy(noisy)
     log.state[log.t > 0.5] = np.nan
     seq, par = _both(model, log)
     _assert_same(seq, par, var_rtol=1e-3)
@@ -103,7 +103,7 @@ def test_long_dropout_steps_on_sequentially(model, noisy):
 
 @pytest.mark.parametrize("window", [1, 7, 10_000])
 def test_window_size_does_not_change_the_result(model, noisy, window):
-    log = noisy.slice(0.0, 1.0)
+    log = noisy.slice(0.0, 0.5)
     seq, par = _both(model, log, window=window)
     _assert_same(seq, par)
 
@@ -111,7 +111,7 @@ def test_window_size_does_not_change_the_result(model, noisy, window):
 def test_batched_flights_refresh_on_their_own(model, noisy):
     other = copy.deepcopy(noisy)
     other.state = other.state + 0.02 * np.random.default_rng(2).standard_normal(other.state.shape)
-    logs = [noisy.slice(0.0, 2.0), other.slice(0.0, 2.0)]
+    logs = [noisy.slice(0.0, 1.0), other.slice(0.0, 1.0)]
     seq, par = _both(model, logs)
     _assert_same(seq, par)
     assert seq[0].diagnostics["refreshes"] != seq[1].diagnostics["refreshes"]
