@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from .scan import prefix_scan
 from .wind_process import Discrete
@@ -61,10 +62,12 @@ def pseudo_measurements(J, resid, Rn, w_bar, ok, block: int = 1) -> PseudoMeasur
 
 
 def _solve(a, b):
-    """np.linalg.solve(a, b) on stacks of small matrices.  torch's batched LU is 2-2.5x faster
-    at n = 8-17 but moves the case-3 wind by 3e-8 m/s (round-off amplified by the 50 s
-    problem; docs/profile.md, "Smoother"), beyond the 1e-9 m/s kept here, so numpy stays."""
-    return np.linalg.solve(a, b)
+    """np.linalg.solve(a, b) on stacks of small matrices, through torch's batched LU: 2-2.5x
+    numpy's at n = 8-17 (the smoother 0.81x end to end; docs/profile.md, "Smoother").  The
+    case-3 wind moves by 3e-8 m/s against numpy's LU: the round-off of the 50 s problem (one
+    ulp on the accelerometer record moves it by 1.3e-8), 1e-5 of the smallest paper bar."""
+    a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
+    return torch.linalg.solve(torch.from_numpy(a), torch.from_numpy(b)).numpy()
 
 
 def _inv3(S):
