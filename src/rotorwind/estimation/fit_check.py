@@ -30,6 +30,7 @@ from scipy import stats
 
 from .. import config
 from ..errors import ConfigError
+from ..vehicle.dynamics import rotation_body_to_ned, wind_in_body
 
 _log = logging.getLogger(__name__)
 
@@ -62,6 +63,7 @@ class FitCheckConfig:
         0.01,
         0.01,
     )  # accel, velocity [m/s^2], rate [rad/s^2]
+    max_sideslip_deg: float = 3.0  # deg, mean |beta| beyond which the schedule is extrapolated
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "fit_check.") -> FitCheckConfig:
@@ -80,6 +82,7 @@ class FitCheckConfig:
                 config.number(floors, f"{g}_{u}", prefix + "floor.", lo=0.0)
                 for g, u in zip(GROUPS, ("mps2", "mps2", "radps2"), strict=True)
             ),
+            max_sideslip_deg=config.number(cfg, "max_sideslip_deg", prefix, lo=0.0, hi=90.0),
         )
 
 
@@ -275,12 +278,45 @@ def fit_config(block) -> FitCheckConfig:
     return FitCheckConfig.from_config(block)
 
 
+def sideslip(state, wind, t, cfg: FitCheckConfig, min_airspeed: float = 5.0) -> dict:
+    """Mean |sideslip| [deg] of the air-relative velocity at the estimated wind (t >= start_s,
+    airspeed >= min_airspeed [m/s], where beta means something), against cfg.max_sideslip_deg.
+
+    The operating-point schedule has airspeed and alpha as its axes, not beta: in a 5 m/s
+    crosswind at 30 m/s (beta ~9.5 deg, conf/envelope.yaml crosswind_5) the estimators that read
+    the moment equations (EKF, the smoother's state stage) carry a v_g bias of ~0.067 m/s with
+    noise-free sensors, ~0.007 m/s per degree; the bias alarm does not see it.  So a log flown
+    with a large mean sideslip is flagged instead of returned as a confident wind."""
+    x, w = np.asarray(state, float), np.asarray(wind, float)
+    trig = [f(x[:, i]) for i in (3, 4, 5) for f in (np.cos, np.sin)]  # attitude_trig's order
+    R = rotation_body_to_ned(trig)
+    rel = np.stack([x[:, i] - b for i, b in enumerate(wind_in_body(R, *w.T))], 1)
+    speed = np.linalg.norm(rel, axis=1)
+    keep = (np.asarray(t) >= cfg.start_s) & (speed >= min_airspeed) & np.isfinite(speed)
+    if not keep.any():
+        return {"mean_abs_deg": None, "limit_deg": cfg.max_sideslip_deg, "exceeded": False}
+    beta = np.degrees(np.arcsin(np.clip(rel[keep, 1] / speed[keep], -1.0, 1.0)))
+    mean_abs = float(np.abs(beta).mean())
+    out = {"mean_abs_deg": mean_abs, "limit_deg": cfg.max_sideslip_deg}
+    out["exceeded"] = mean_abs > cfg.max_sideslip_deg
+    if out["exceeded"]:
+        out["message"] = (
+            f"mean |sideslip| {mean_abs:.1f} deg is beyond the {cfg.max_sideslip_deg:.1f} deg the "
+            "estimator's operating-point schedule models (airspeed and alpha only): expect a "
+            "v_g bias of ~0.007 m/s per degree from the moment-equation estimators (EKF, smoother)"
+        )
+    return out
+
+
 def model_fit(estimator, log, est, sensors, block=None) -> dict | None:
-    """The `model_fit` block of estimate.json, with one warning line when the alarm fires
-    (None when the check is disabled)."""
+    """The `model_fit` block of estimate.json, with one warning line when the alarm fires and
+    one when the flight's sideslip is beyond the schedule (None when the check is disabled)."""
     cfg = fit_config(block)
     if not cfg.enabled:
         return None
     fit = check_estimate(estimator, log, est, sensors, cfg)
     warn_if_unfit(fit, est.estimator.upper())
+    fit["sideslip"] = sideslip(log.state, est.wind, log.t, cfg)
+    if fit["sideslip"]["exceeded"]:
+        _log.warning("%s: %s", est.estimator.upper(), fit["sideslip"]["message"])
     return fit
