@@ -149,10 +149,10 @@ def test_joint_config_errors_name_the_key():
     for key, bad in (("tuned_passes", 0), ("model_error_std_mps", [0.0, -0.01, 0.0])):
         with pytest.raises(ConfigError, match=f"estimator.{key}"):
             AccelFilterConfig.from_config({**cfg, "joint": good, key: bad}, (0.1,) * 12)
-    with pytest.raises(ConfigError, match="estimator.joint.presmooth_samples"):
-        AccelFilterConfig.from_config(
-            {**cfg, "joint": {**good, "presmooth_samples": 4}}, (0.1,) * 12
-        )
+    with pytest.raises(ConfigError, match="estimator.joint.presmooth_s"):
+        AccelFilterConfig.from_config({**cfg, "joint": {**good, "presmooth_s": -0.01}}, (0.1,) * 12)
+    # the window means the same time at any log rate: 5 samples at 100 Hz, 3 at 50 Hz
+    assert [ok.joint.presmooth_samples(dt) for dt in (0.01, 0.02, 0.005)] == [5, 3, 11]
     cfg["joint"] = "yes"
     with pytest.raises(ConfigError, match="estimator.joint"):
         AccelFilterConfig.from_config(cfg, (0.1,) * 12)

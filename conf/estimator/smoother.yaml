@@ -29,8 +29,8 @@ initial_wind_sigma_mps: 3.0         # m/s, prior std of the initial (mean) wind;
 initial_wind_rate_sigma_mps2: 1.0   # m/s^2, prior std of the initial wind slope (integrated_random_walk); assumed (a_MAX of the VT, paper)
 airspeed_floor_mps: 5.0   # m/s, floor of the airspeed that sets the Dryden time scale; as the simulator's frozen-turbulence floor (flight/wind.py)
 joint:                    # stage 2: the wind smoothed together with the body states u..r (smoother.py), linearised at the previous pass
-  passes: 1               # Gauss-Newton passes of the state-and-wind smoother (0: off, the wind-only smoother alone); tuned on the tuning set with presmooth_samples (docs/tuning.md): 1 pass at the averaged state J 0.1220 m/s, 2 passes at the raw state 0.1223, at half the time
-  presmooth_samples: 5    # odd; centred moving average of the measured state (0.05 s at 100 Hz) that pass 1 is linearised at (1: the measured state); tuned on the tuning set: 5 -> J 0.1220, 11 -> 0.1222 m/s (1 pass)
+  passes: 1               # Gauss-Newton passes of the state-and-wind smoother (0: off, the wind-only smoother alone); tuned on the tuning set with presmooth_s (docs/tuning.md): 1 pass at the averaged state J 0.1220 m/s, 2 passes at the raw state 0.1223, at half the time
+  presmooth_s: 0.05        # s, centred moving average of the measured state that pass 1 is linearised at (0: the measured state; the odd sample count nearest below presmooth_s/dt + 1, 5 at 100 Hz); tuned on the tuning set (100 Hz logs): 5 samples -> J 0.1220, 11 -> 0.1222 m/s (1 pass)
   velocity_sigma: 0.001   # m/s^2/sqrt(s), model-error noise of the velocity equations; tuned on the tuning set (docs/tuning.md, "smoother joint stage": grid 0.001/0.00316/0.01, J 0.1223 m/s against 0.1325 without the stage)
   angle_sigma: 1.0e-4     # rad/s/sqrt(s), of the Euler-angle kinematics (exact but for the Euler step); assumed
   rate_sigma: 0.00316     # rad/s^2/sqrt(s), model-error noise of the moment equations; tuned on the tuning set (same grid 0.001/0.00316/0.01; flat: 0.1223-0.1233 m/s)

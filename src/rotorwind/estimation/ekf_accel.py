@@ -44,12 +44,17 @@ class JointConfig:
     of the initial body states in units of their sensor std."""
 
     passes: int = 2
-    presmooth_samples: int = 1  # odd: centred moving average of the measured state that pass 1
-    # is linearised at (1: the measured state itself)
+    presmooth_s: float = 0.0  # s, centred moving average of the measured state that pass 1 is
+    # linearised at (0: the measured state itself); in seconds so that it means the same at any rate
     velocity_sigma: float = 0.003
     angle_sigma: float = 1.0e-4
     rate_sigma: float = 0.003
     prior_factor: float = 10.0
+
+    def presmooth_samples(self, dt: float) -> int:
+        """The moving average's length in samples at step dt [s]: the odd number nearest below
+        presmooth_s / dt + 1 (centred; 0.05 s at 100 Hz -> 5, at 50 Hz -> 3)."""
+        return 2 * int(round(self.presmooth_s / dt, 6) // 2) + 1
 
     @property
     def process_sigma(self) -> tuple:
@@ -62,12 +67,9 @@ class JointConfig:
         cfg = config.to_plain(cfg)
         if not isinstance(cfg, dict):
             raise ConfigError(prefix.rstrip("."), f"expected a mapping, got {cfg!r}")
-        window = int(config.number(cfg, "presmooth_samples", prefix, lo=1))
-        if window % 2 == 0:
-            raise ConfigError(prefix + "presmooth_samples", f"must be odd (centred), got {window}")
         return cls(
             passes=int(config.number(cfg, "passes", prefix, lo=0)),
-            presmooth_samples=window,
+            presmooth_s=config.number(cfg, "presmooth_s", prefix, lo=0.0),
             **{
                 k: config.positive(cfg, k, prefix)
                 for k in ("velocity_sigma", "angle_sigma", "rate_sigma", "prior_factor")

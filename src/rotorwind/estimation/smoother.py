@@ -152,7 +152,9 @@ class WindSmoother(AccelKalmanFilter):
         x_bar, changes, ut = x.copy(), [], torch.as_tensor(u)
         # Pass 1 is linearised at a lightly averaged state: at the raw measurement, the sensor
         # noise enters the linearisation point (a second-order bias a second pass removes).
-        x_bar[:, STATES] = uniform_filter1d(x[:, STATES], jcfg.presmooth_samples, 0, mode="nearest")
+        x_bar[:, STATES] = uniform_filter1d(
+            x[:, STATES], jcfg.presmooth_samples(dt), 0, mode="nearest"
+        )
         for p in range(jcfg.passes):
             lin = linearise_dynamics(
                 self.model, torch.as_tensor(x_bar), ut, torch.as_tensor(w), self.cfg.chunk
