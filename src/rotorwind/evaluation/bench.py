@@ -127,7 +127,7 @@ def bench(cfg, out_dir: Path) -> dict:
         "smoother": cfg["smoother"],
     }
     out = {"case": setup.case.name}
-    with tqdm(total=7 * repeats + 2, desc="bench", unit="run") as bar:
+    with tqdm(total=7 * repeats + 3, desc="bench", unit="run") as bar:
         flight = fly(setup, progress=False)
         log = flight.log
         bar.update(1)
@@ -142,6 +142,13 @@ def bench(cfg, out_dir: Path) -> dict:
         out["vt_batch_flights"] = n
         out["vt_batch_s"] = batch_s
         out["vt_batch_flight_steps_per_s"] = n * log.n / batch_s
+        # The copies share the true state, which the VT above reads (the paper's setting): its
+        # zero-wind metric is computed once for all of them. Read through each copy's own
+        # measured state, no two flights are alike: what a realistic ensemble gets.
+        vt_meas = build_estimator({**cfg["vt"], "use_true_state": False}, params, sensors, coefs)
+        meas_s = _median_time(lambda: estimate(vt_meas, logs), 1, bar)
+        out["vt_batch_measured_s"] = meas_s
+        out["vt_batch_measured_flight_steps_per_s"] = n * log.n / meas_s
         out.update(
             sim_batch(
                 setup,
