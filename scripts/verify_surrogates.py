@@ -27,7 +27,7 @@ def main(cfg: DictConfig) -> None:
     )
     print(format_table(report["coefficients"]))
     print(f"derivatives match the analytic model: {report['derivatives_ok']}")
-    print("operating-point schedule against direct trims between its nodes:")
+    print("operating-point schedule against direct trims between its nodes (and in sideslip):")
     print(format_table(report["schedule"]))
     print(f"verify.json: {report['path']}")
     print("PASSED" if report["passed"] else f"FAILED: some network misses {report['target_pct']} %")

@@ -110,15 +110,17 @@ def _constant_table(table: ScheduleTable, i: int, delta) -> ScheduleTable:
     return dataclasses.replace(table, **rep)
 
 
+@pytest.mark.parametrize("sideslip", ["body_fixed", "wind_frame"])
 def test_loads_at_constant_30_mps_terms_equal_the_constant_derivative_formula(
-    params, shipped, schedule
+    params, shipped, schedule, sideslip
 ):
     """With the 30 m/s node everywhere the loads are the paper's construction (the model before
-    the schedule): to_body(NN - cyc) + D_rate w/Omega + D_ctrl (u - u_ref) + cyc."""
+    the schedule): body_fixed, to_body(NN - cyc) + D_rate w/Omega + D_ctrl (u - u_ref) + cyc;
+    wind_frame, the same linearisation in the wind frame, to_body(NN + D_rate T3' w/Omega +
+    D_ctrl (T4' u - u_ref)) (rates and cyclic turned by -beta_h, `schedule.turn`)."""
     i = int(np.flatnonzero(schedule.table.speeds == 30.0)[0])
-    loads = NetworkLoads(
-        params, shipped, schedule=OperatingSchedule(_constant_table(schedule.table, i, np.zeros(6)))
-    )
+    table = _constant_table(schedule.table, i, np.zeros(6))
+    loads = NetworkLoads(params, shipped, schedule=OperatingSchedule(table, sideslip))
     g = torch.Generator().manual_seed(0)
     n = 64
     ur = 15 + 20 * torch.rand(n, generator=g, dtype=torch.float64)
@@ -131,10 +133,24 @@ def test_loads_at_constant_30_mps_terms_equal_the_constant_derivative_formula(
         shipped.rotor_control_derivatives,
         shipped.controls_ref,
     )
-    cyc = D_c[:, :2] @ u0[:2]
-    nn = shipped.rotor(f.alpha, f.V / params.rotor.tip_speed) - cyc
-    rot = torch.stack(to_body(*nn.unbind(-1), f), -1)
-    rot = rot + (rates / params.rotor.omega) @ D_r.T + (u - u0) @ D_c.T + cyc
+    nn = shipped.rotor(f.alpha, f.V / params.rotor.tip_speed)
+    if sideslip == "body_fixed":
+        cyc = D_c[:, :2] @ u0[:2]
+        rot = torch.stack(to_body(*(nn - cyc).unbind(-1), f), -1)
+        rot = rot + (rates / params.rotor.omega) @ D_r.T + (u - u0) @ D_c.T + cyc
+    else:
+        c, s = f.cos_b[:, None], f.sin_b[:, None]
+        rates_w = torch.cat(
+            [
+                c * rates[:, :1] + s * rates[:, 1:2],
+                c * rates[:, 1:2] - s * rates[:, :1],
+                rates[:, 2:],
+            ],
+            -1,
+        )
+        u_w = torch.cat([c * u[:, :1] + s * u[:, 1:2], c * u[:, 1:2] - s * u[:, :1], u[:, 2:]], -1)
+        lin = nn + (rates_w / params.rotor.omega) @ D_r.T + (u_w - u0) @ D_c.T
+        rot = torch.stack(to_body(*lin.unbind(-1), f), -1)
     got = loads._rotor(f, f.V / params.rotor.tip_speed, rates, u, tuple(range(6)), None)
     scale = torch.tensor([loads.fs] * 3 + [loads.ms] * 3, dtype=torch.float64)
     # in N and N m: round-off of the reordered sums (measured ~1e-12)

@@ -74,12 +74,12 @@ class NetworkLoads:
     def _rotor(self, f, gamma, rates, ctrl, rows, want):
         """The six rotor coefficients in body axes (only `rows` right when want is set)."""
         x = torch.cat([rates / self.params.rotor.omega, ctrl], -1)
-        a, fixed = self.schedule.terms(f.V, f.alpha, x, rows)
+        a, fixed = self.schedule.terms(f.V, f.alpha, x, rows, (f.cos_b, f.sin_b))
         nn = self.coefs.rotor(f.alpha, gamma, want)
-        # At the trim of the sample's (V, alpha) the rotor is NN + Delta at its controls u*;
-        # that trim's cyclic loads are fixed in body axes (the swash plate does not turn with
-        # the sideslip): `a` takes them out before the rotation by beta_h, `fixed` puts them
-        # back unrotated with the rate and control deviations' loads (body-fixed as well).
+        # At the trim of the sample's (V, alpha) the rotor is NN + Delta at its controls u*:
+        # `a` takes that trim's cyclic loads out before the rotation by beta_h, `fixed` puts
+        # them back with the rate and control deviations' loads, linearised in the wind frame
+        # and turned to body axes by the schedule (conf/schedule/level.yaml `sideslip`).
         if len(rows) == 6:
             flow_part = (nn + a).unbind(-1)
         else:  # forces only: the moments are neither read nor rotated into the forces

@@ -23,6 +23,20 @@ terms per speed interval as one small matrix product, `OperatingSchedule.terms`)
 clamped to the climbs tabulated at that speed.  With `climb_points: 1` the schedule is the
 level trims in V alone.
 
+Sideslip (`sideslip: wind_frame`): the rotor model is axisymmetric about z (both rotors, one
+inflow, hubs on the axis), so its loads at horizontal sideslip beta_h are those at zero
+sideslip with the rates (p, q) and the cyclic (dA, dB) turned by -beta_h, turned back by
+beta_h: a steady trim at sideslip beta is the beta = 0 trim turned by beta (controls, Delta and
+derivatives, measured to 1e-13, `turn`, tests/test_schedule_sideslip.py).  So the table needs
+no sideslip trims: `terms` takes the linearisation in the in-plane wind frame and turns its
+loads to body axes: exact in beta (each body-axis quantity is cos beta, even, times one
+wind-frame quantity plus sin beta, odd, times another), and identical to the body-axis terms
+at beta = 0.  `body_fixed` keeps the trim
+cyclic's and the deviations' loads fixed in body axes, right at beta = 0 only: in a 5 m/s
+crosswind at 30 m/s (beta ~ 9 deg) its rotor roll and yaw moments are off by +0.15 and
+-0.22 N m, and the moment-equation estimators carried ~0.013 m/s of v_g bias per m/s of
+crosswind (issue 11).
+
 The table is computed from the analytic model when the estimator is built (one trim and 14
 rotor evaluations per point, ~0.05 s each) and memoised per process: it is a function of the
 vehicle, the coefficient set and the spec only, so a second vehicle gets its own schedule with
@@ -43,14 +57,22 @@ import torch
 from scipy.interpolate import CubicSpline
 
 from .. import config
-from ..errors import ConfigError
-from ..vehicle.coefficients import rotor_coefficients, rotor_derivatives
-from ..vehicle.dynamics import AnalyticLoads, VehicleModel
+from ..errors import ConfigError, TrimError
+from ..vehicle.coefficients import rotor_coefficients, rotor_derivatives, rotor_scales
+from ..vehicle.dynamics import (
+    AnalyticLoads,
+    VehicleModel,
+    attitude_trig,
+    rotation_body_to_ned,
+    wind_in_body,
+)
 from ..vehicle.params import VehicleParams
+from ..vehicle.rotor import coaxial_loads
 from ..vehicle.trim import trim_level
 
 SPEED_RANGE = (0.0, 45.0)  # m/s, the flight envelope the schedule must cover (issue 11)
 DELTA_AGAINST = ("coefficient_set", "analytic")
+SIDESLIP = ("wind_frame", "body_fixed")
 
 
 @dataclass(frozen=True)
@@ -64,6 +86,7 @@ class ScheduleSpec:
     climb_max: float  # m/s, largest tabulated |climb rate|
     path_angle_max: float  # rad, largest tabulated |flight-path angle| (caps |c| at low V)
     delta_against: str  # what Delta corrects: the coefficient set's rotor, or analytic at u_net
+    sideslip: str = "wind_frame"  # how the terms turn with beta_h (SIDESLIP; module doc)
 
     @classmethod
     def from_config(cls, cfg: Mapping, prefix: str = "schedule.") -> ScheduleSpec:
@@ -89,6 +112,9 @@ class ScheduleSpec:
         against = config.get(cfg, "delta_against", prefix)
         if against not in DELTA_AGAINST:
             raise ConfigError(f"{prefix}delta_against", f"one of {DELTA_AGAINST}, got {against!r}")
+        sideslip = config.get(cfg, "sideslip", prefix)
+        if sideslip not in SIDESLIP:
+            raise ConfigError(f"{prefix}sideslip", f"one of {SIDESLIP}, got {sideslip!r}")
         return cls(
             speeds=speeds,
             altitude=config.number(cfg, "altitude_m", prefix, lo=0.0),
@@ -101,6 +127,7 @@ class ScheduleSpec:
                 config.number(cfg, "path_angle_max_deg", prefix, lo=0.0, hi=45.0)
             ),
             delta_against=against,
+            sideslip=sideslip,
         )
 
     def climbs(self, speed: float) -> np.ndarray:
@@ -120,7 +147,8 @@ def default_spec() -> ScheduleSpec:
 
 @dataclass(frozen=True)
 class TrimPoint:
-    """The scheduled quantities of one steady trim (numpy, float64)."""
+    """The scheduled quantities of one steady trim (numpy, float64), in body axes: at zero
+    sideslip (every table trim) the body and in-plane wind frames coincide."""
 
     speed: float  # m/s, airspeed
     climb: float  # m/s, air-relative climb rate
@@ -129,15 +157,19 @@ class TrimPoint:
     controls: np.ndarray  # (4,) rad, u*
     rate: np.ndarray  # (6, 3) per (p, q, r) / Omega
     control: np.ndarray  # (6, 4) per rad
-    coeffs: np.ndarray  # (6,) analytic rotor coefficients at the trim (wind frame)
-    coeffs_net: np.ndarray  # (6,) analytic rotor coefficients at (alpha*, gamma*, u_net)
+    coeffs: np.ndarray  # (6,) analytic rotor coefficients at the trim
+    coeffs_net: np.ndarray  # (6,) rot_beta of the analytic rotor at (alpha*, gamma*, u_net)
+    beta: float = 0.0  # rad, horizontal sideslip beta_h of the trim
 
 
-def trim_point(P: VehicleParams, speed, climb, altitude, net_controls, h, model=None):
-    """Trim the analytic model in steady flight at airspeed `speed` climbing at `climb` [m/s]
-    (straight, zero sideslip) and take the scheduled quantities there."""
+def trim_point(P: VehicleParams, speed, climb, altitude, net_controls, h, model=None, beta=0.0):
+    """Trim the analytic model in steady straight flight at airspeed `speed` [m/s] climbing at
+    `climb` [m/s] with horizontal sideslip `beta` [rad] and take the scheduled quantities there
+    (body axes; `beta` != 0: the check of the sideslip rotation, `sideslip_trim`)."""
     model = model or VehicleModel(P, AnalyticLoads(P))
     c = float(climb)
+    if beta != 0.0:
+        return _sideslip_point(P, model, float(speed), c, float(beta), altitude, net_controls, h)
     tr = _trim(model, float(speed), c, float(altitude))
     alpha, gamma = float(tr.aux["alpha"]), float(tr.aux["gamma"])
     rate, ctrl = rotor_derivatives(alpha, gamma, tr.controls, P, h=h)
@@ -153,12 +185,89 @@ def trim_point(P: VehicleParams, speed, climb, altitude, net_controls, h, model=
 
 
 def delta_of(point: TrimPoint, coefs, against: str) -> np.ndarray:
-    """Delta at one trim: analytic at the trim minus the coefficient set's rotor there."""
+    """Delta at one trim: analytic at the trim minus the coefficient set's rotor there (turned
+    by the trim's sideslip, as the loads turn it)."""
     if against == "analytic":
         return point.coeffs - point.coeffs_net
     a, g = (torch.tensor([v], dtype=torch.float64) for v in (point.alpha, point.gamma))
     with torch.no_grad():
-        return point.coeffs - coefs.rotor(a, g)[0].numpy()
+        return point.coeffs - turn(point.beta)[0] @ coefs.rotor(a, g)[0].numpy()
+
+
+def turn(beta):
+    """(R6 (6, 6), T3 (3, 3), T4 (4, 4)): wind frame -> body axes by the sideslip beta [rad]
+    of the six coefficients (forces and moments turn in x-y), of the rates (p, q, r) and of
+    the controls (dA, dB, dC, dP) (the cyclic (dA, dB) tilts the swash plate about (x, y) as
+    (p, q) turn the body: `rotor_pitch`'s mixing, one tilt for both rotors)."""
+    c, s = math.cos(beta), math.sin(beta)
+    R2 = np.array([[c, -s], [s, c]])
+    R6, T3, T4 = np.eye(6), np.eye(3), np.eye(4)
+    R6[:2, :2] = R6[3:5, 3:5] = T3[:2, :2] = T4[:2, :2] = R2
+    return R6, T3, T4
+
+
+def body_rotor_coefficients(ur, vr, wr, controls, P: VehicleParams, rates=(0.0, 0.0, 0.0)):
+    """(6,) analytic rotor coefficients in body axes (Eq. 5 convention) at the body
+    air-relative velocity (ur, vr, wr) [m/s], controls [rad] and rates [rad/s] (floats)."""
+    (X, Y, Z, L, M, N), _, _ = coaxial_loads(ur, vr, wr, *rates, *controls, P.rotor, P.rho)
+    fs, ms = rotor_scales(P)
+    return np.array([-X / fs, -Y / fs, -Z / fs, L / ms, M / ms, N / ms], dtype=float)
+
+
+def sideslip_trim(model, speed: float, climb: float, beta: float, altitude: float, tol=1e-12):
+    """Steady straight trim heading north at airspeed `speed`, air-relative climb `climb`
+    [m/s] and horizontal sideslip beta_h = `beta` [rad]: a crosswind sets the air-relative
+    track chi, found by the secant method on beta_h(chi) (near the identity: the body tilts
+    toward the flow).  Returns (trim, (ur, vr, wr) body air-relative velocity, wind (NED))."""
+    vh = math.sqrt(max(speed * speed - climb * climb, 0.0))
+
+    def at(chi):
+        wind = (0.0, -vh * math.sin(chi), float(climb))
+        tr = trim_level(model, vh * math.cos(chi), altitude, wind)
+        x = tr.state
+        wb = wind_in_body(rotation_body_to_ned(attitude_trig(x[3], x[4], x[5])), *wind)
+        air = tuple(float(x[i] - wb[i]) for i in range(3))
+        return math.atan2(air[1], air[0]), (tr, air, wind)
+
+    prev = None
+    chi = beta
+    for _ in range(12):
+        b, out = at(chi)
+        if abs(b - beta) < tol:
+            return out
+        slope = 1.0 if prev is None or prev[1] == b else (chi - prev[0]) / (b - prev[1])
+        prev, chi = (chi, b), chi + slope * (beta - b)
+    raise TrimError(
+        f"sideslip trim at {speed} m/s, beta {beta} rad: beta_h missed by {b - beta:.1e}"
+    )
+
+
+def _sideslip_point(P, model, speed, climb, beta, altitude, net_controls, h) -> TrimPoint:
+    """TrimPoint of a direct sideslip trim: body-axis derivatives by the centred differences
+    of `rotor_derivatives` (same steps) on the body-axis rotor loads."""
+    tr, (ur, vr, wr), _ = sideslip_trim(model, speed, climb, beta, float(altitude))
+    u = np.asarray(tr.controls, dtype=float)
+    om = P.rotor.omega
+
+    def coeffs(ctrl, rates=(0.0, 0.0, 0.0)):
+        return body_rotor_coefficients(ur, vr, wr, ctrl, P, rates)
+
+    eye = np.eye(4)
+    rate = np.stack(
+        [
+            (coeffs(u, h * om * eye[j, :3]) - coeffs(u, -h * om * eye[j, :3])) / (2 * h)
+            for j in range(3)
+        ],
+        -1,
+    )
+    control = np.stack(
+        [(coeffs(u + h * eye[j]) - coeffs(u - h * eye[j])) / (2 * h) for j in range(4)], -1
+    )
+    alpha, gamma = float(tr.aux["alpha"]), float(tr.aux["gamma"])
+    a, g = (torch.tensor(v, dtype=torch.float64) for v in (alpha, gamma))
+    net = [torch.tensor(float(c), dtype=torch.float64) for c in net_controls]
+    c_net = turn(beta)[0] @ rotor_coefficients(a, g, net, P).numpy()
+    return TrimPoint(speed, climb, alpha, gamma, u, rate, control, coeffs(u), c_net, beta)
 
 
 @dataclass(frozen=True)
@@ -389,6 +498,38 @@ def _derivative_entries(table: ScheduleTable):
     return D[:, live[:, 0], live[:, 1]], live[:, 1], live[:, 0]
 
 
+def _direction(c, s):
+    """(cos, sin) of beta_h, with (1, 0) where the horizontal flow is ~0 (`aero.flow` gives
+    (0, 0) there): hover without a flow direction keeps the body-axis terms."""
+    none = c * c + s * s < 0.5
+    return torch.where(none, torch.ones_like(c), c), torch.where(none, torch.zeros_like(s), s)
+
+
+def wind_frame_inputs(x: torch.Tensor, c, s) -> torch.Tensor:
+    """(..., 7) inputs ((p, q, r)/Omega, dA, dB, dC, dP) in body axes -> in-plane wind frame:
+    (p, q) and the cyclic (dA, dB) turned by -beta_h (`turn`), the rest unchanged."""
+    p, q, r, dA, dB, dC, dP = x.unbind(-1)
+    return torch.stack(
+        [c * p + s * q, c * q - s * p, r, c * dA + s * dB, c * dB - s * dA, dC, dP], -1
+    )
+
+
+PAIRS = ((0, 1), (3, 4))  # the (x, y) pairs of the six coefficient rows that turn with beta_h
+
+
+def rows_to_body(y: torch.Tensor, rows: tuple, c, s) -> torch.Tensor:
+    """(..., r) wind-frame coefficient rows `rows` -> body axes (as `aero.to_body`); each of
+    the pairs (0, 1) and (3, 4) must be in `rows` whole or not at all."""
+    cols = list(y.unbind(-1))
+    for i, j in PAIRS:
+        if (i in rows) != (j in rows):
+            raise ValueError(f"rows {rows}: rows {i} and {j} turn together")
+        if i in rows:
+            yi, yj = cols[rows.index(i)], cols[rows.index(j)]
+            cols[rows.index(i)], cols[rows.index(j)] = yi * c - yj * s, yi * s + yj * c
+    return torch.stack(cols, -1)
+
+
 class OperatingSchedule:
     """The scheduled rotor terms at each sample's (V, alpha), in torch (see module doc).
 
@@ -396,8 +537,10 @@ class OperatingSchedule:
     D_ctrl: level trims, cubic spline in V (their change with the climb multiplies u - u*, a
     second-order term).  Entries zero by symmetry are not evaluated."""
 
-    def __init__(self, table: ScheduleTable):
-        self.table = table
+    def __init__(self, table: ScheduleTable, sideslip: str = "wind_frame"):
+        if sideslip not in SIDESLIP:
+            raise ConfigError("schedule.sideslip", f"one of {SIDESLIP}, got {sideslip!r}")
+        self.table, self.sideslip = table, sideslip
         off = _offsets(table)
         self.offset_rows = np.flatnonzero(np.abs(off).max((0, 1)) > 0)  # of the 12
         values, inputs, rows = _derivative_entries(table)
@@ -435,17 +578,32 @@ class OperatingSchedule:
             self._plans[rows] = (coef[..., :3].contiguous(), torch.cat([W_off, W_der], 1))
         return self._plans[rows]
 
-    def terms(self, V: torch.Tensor, alpha: torch.Tensor, x: torch.Tensor, rows=(0, 1, 2, 3, 4, 5)):
+    def terms(
+        self,
+        V: torch.Tensor,
+        alpha: torch.Tensor,
+        x: torch.Tensor,
+        rows=(0, 1, 2, 3, 4, 5),
+        sideslip=None,
+    ):
         """At airspeed V [m/s], angle of attack alpha [rad] (...,) and inputs x (..., 7) =
         ((p, q, r)/Omega, dA, dB, dC, dP), for the coefficient rows `rows` (r of them):
-        a (..., r), the flow-part offset, and the body-fixed part b + D x (..., r).  Rotor
-        coefficients are then to_body(R + a) + b + D x.
+        a (..., r), the flow-part offset, and the rest (..., r).  Rotor coefficients are then
+        to_body(R + a) + rest.  `sideslip` = (cos beta_h, sin beta_h) (...,): with the spec's
+        `wind_frame` the rest is to_body(b + D T(-beta) x), the linearisation taken in the
+        in-plane wind frame (exact for any beta_h to first order: the rotor is axisymmetric,
+        module doc); `body_fixed` or None: b + D x, the trim's cyclic and the deviations'
+        loads fixed in body axes (right at beta_h = 0 only).
 
         The same function as `offsets` (spline in V, polynomial in d_alpha, derivative
         entries times x), evaluated per speed interval as one small matrix product: the
         samples of a batch mostly share one interval (a flight holds its speed), so there is
         no per-sample gather of the 74 spline channels (issue 11: that made the EKF 1.5x
         slower); a batch across intervals is grouped by interval."""
+        turned = sideslip is not None and self.sideslip == "wind_frame"
+        if turned:
+            c, s = _direction(*sideslip)
+            x = wind_frame_inputs(x, c, s)
         C3, W = self._plan(tuple(rows))
         shape, r = V.shape, len(rows)
         sp = self.offsets.spline
@@ -461,7 +619,7 @@ class OperatingSchedule:
             else:
                 out = self._grouped(i, v, a_, x_, C3, W)
         a, b = torch.split(out.reshape(*shape, 2 * r), r, -1)
-        return a, b
+        return (a, rows_to_body(b, tuple(rows), c, s)) if turned else (a, b)
 
     def _evaluate(self, k, v, alpha, x, C3, W):
         """(N, 2 r) of `terms` for N samples all in speed interval k."""
@@ -493,10 +651,12 @@ class OperatingSchedule:
         inverse[order] = torch.arange(len(order))
         return torch.cat(chunks)[inverse]
 
-    def values(self, V, alpha=None) -> dict:
+    def values(self, V, alpha=None, beta: float = 0.0) -> dict:
         """The scheduled quantities at (V, alpha) (numpy, for checks; alpha None: the level
         trim's): controls (..., 4) and delta (..., 6) at (V, alpha); rate (..., 6, 3) and
-        control (..., 6, 4) of the level trim at V (what the loads use)."""
+        control (..., 6, 4) of the level trim at V (what the loads use).  At a sideslip
+        `beta` [rad] (a float) in body axes, as the loads see them (`terms`; delta: the
+        rotor at the scheduled controls minus to_body(R)), to compare with a direct trim."""
         V = torch.as_tensor(np.asarray(V, dtype=float))
         with torch.no_grad():
             lev = self.level(V).numpy()
@@ -504,12 +664,29 @@ class OperatingSchedule:
             alpha = a_level if alpha is None else np.asarray(alpha, dtype=float)
             y = self.named(V, torch.as_tensor(alpha)).numpy()
         lead = y.shape[:-1]
-        return {
+        out = {
             "alpha_level": a_level,
             "controls": y[..., :4],
             "delta": y[..., 4:],
             "rate": lev[..., 1:19].reshape(*lead, 6, 3),
             "control": lev[..., 19:].reshape(*lead, 6, 4),
+        }
+        return out if beta == 0.0 else self._turned(out, float(beta))
+
+    def _turned(self, v: dict, beta: float) -> dict:
+        """`values` at sideslip beta: wind_frame turns every quantity (R6, T3, T4 of `turn`);
+        body_fixed keeps the controls and derivatives and turns Delta less the trim cyclic's
+        loads."""
+        R6, T3, T4 = turn(beta)
+        if self.sideslip == "body_fixed":
+            cyc = np.einsum("...ij,...j->...i", v["control"][..., :2], v["controls"][..., :2])
+            return {**v, "delta": (v["delta"] - cyc) @ R6.T + cyc}
+        return {
+            **v,
+            "controls": v["controls"] @ T4.T,
+            "delta": v["delta"] @ R6.T,
+            "rate": R6 @ v["rate"] @ T3.T,
+            "control": R6 @ v["control"] @ T4.T,
         }
 
 
@@ -525,5 +702,5 @@ def operating_schedule(P: VehicleParams, coefs, spec: ScheduleSpec | None = None
     per_set = _SCHEDULES.setdefault(coefs, {})
     key = (P.digest(), spec)
     if key not in per_set:
-        per_set[key] = OperatingSchedule(build_table(P, spec, coefs))
+        per_set[key] = OperatingSchedule(build_table(P, spec, coefs), spec.sideslip)
     return per_set[key]

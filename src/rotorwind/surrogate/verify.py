@@ -119,47 +119,53 @@ def near_op_mask(group, x, op, near: NearOp):
 def schedule_errors(P, cs, cfg: Mapping, prefix: str = "schedule.") -> list:
     """The operating-point schedule (`surrogate.schedule`) against direct trims between its
     nodes: controls and Delta at (V, climb), the rate and control derivatives at the level
-    trim (what the loads use).  Criterion per quantity: max |scheduled - direct| < target % of
-    the quantity's max |value| over the table."""
+    trim (what the loads use); and the same in body axes at each sideslip of `sideslips_deg`
+    against a direct sideslip trim (rows `schedule.sideslip.*`).  Criterion per quantity:
+    max |scheduled - direct| < target % of the quantity's max |value| over the table."""
     from .schedule import default_spec, delta_of, operating_schedule, trim_point
 
-    speeds = config.get(cfg, "speeds_mps", prefix)
-    climbs = config.get(cfg, "climbs_mps", prefix)
-    for key, v in (("speeds_mps", speeds), ("climbs_mps", climbs)):
+    lists = {}
+    for key in ("speeds_mps", "climbs_mps", "sideslips_deg"):
+        v = config.get(cfg, key, prefix)
         if not isinstance(v, list | tuple) or not v:
             raise ConfigError(f"{prefix}{key}", f"expected a non-empty list, got {v!r}")
+        lo, hi = {"speeds_mps": (0.0, None), "sideslips_deg": (-90.0, 90.0)}.get(key, (None, None))
         for i, x in enumerate(v):
-            config.check_number(f"{prefix}{key}[{i}]", x, lo=0.0 if key == "speeds_mps" else None)
+            config.check_number(f"{prefix}{key}[{i}]", x, lo=lo, hi=hi)
+        lists[key] = [float(x) for x in v]
     target = config.number(cfg, "target_pct", prefix, lo=0.0, strict_lo=True)
     spec = default_spec()
     sched = operating_schedule(P, cs, spec)
     u_net = cs.controls_ref.tolist()
-    err = dict.fromkeys(SCHEDULED, 0.0)
-    for v in speeds:
+    err = {(k, b != 0.0): 0.0 for k in SCHEDULED for b in (0.0, 1.0)}
+    betas = sorted({0.0, *(math.radians(b) for b in lists["sideslips_deg"])})
+    for v in lists["speeds_mps"]:
         top = float(max(abs(c) for c in spec.climbs(v)))
-        for c in sorted({max(-top, min(top, float(c))) for c in climbs}):
-            pt = trim_point(P, v, c, spec.altitude, u_net, spec.derivative_step)
-            got = sched.values(v, pt.alpha)
-            ref = {"controls": pt.controls, "delta": delta_of(pt, cs, spec.delta_against)}
-            if c == 0.0:
-                ref.update(rate=pt.rate, control=pt.control)
-            for k, r in ref.items():
-                err[k] = max(err[k], float(abs(got[k] - r).max()))
+        for c in sorted({max(-top, min(top, c)) for c in lists["climbs_mps"]}):
+            for b in betas:
+                pt = trim_point(P, v, c, spec.altitude, u_net, spec.derivative_step, beta=b)
+                got = sched.values(v, pt.alpha, b)
+                ref = {"controls": pt.controls, "delta": delta_of(pt, cs, spec.delta_against)}
+                if c == 0.0:
+                    ref.update(rate=pt.rate, control=pt.control)
+                for k, r in ref.items():
+                    err[k, b != 0.0] = max(err[k, b != 0.0], float(abs(got[k] - r).max()))
     t = sched.table
     rows = []
-    for k in SCHEDULED:
-        val = float(abs(getattr(t, k)).max())
-        pct = 100.0 * err[k] / val
-        rows.append(
-            {
-                "name": f"schedule.{k}",
-                "max_abs_err": err[k],
-                "max_abs_value": val,
-                "max_err_pct": pct,
-                "zero_by_symmetry": False,
-                "passed": bool(pct < target),
-            }
-        )
+    for turned in (False, True):
+        for k in SCHEDULED:
+            val = float(abs(getattr(t, k)).max())
+            pct = 100.0 * err[k, turned] / val
+            rows.append(
+                {
+                    "name": f"schedule.{'sideslip.' if turned else ''}{k}",
+                    "max_abs_err": err[k, turned],
+                    "max_abs_value": val,
+                    "max_err_pct": pct,
+                    "zero_by_symmetry": False,
+                    "passed": bool(pct < target),
+                }
+            )
     return rows
 
 
