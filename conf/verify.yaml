@@ -17,7 +17,7 @@ near_op:                  # region reported separately (the estimators fly here)
 schedule:                 # the operating-point schedule (conf/schedule/level.yaml) against direct trims between its nodes
   speeds_mps: [1.25, 8.75, 18.75, 26.25, 33.75, 43.75]  # m/s, midpoints of the 2.5 m/s node spacing; assumed
   climbs_mps: [-3.0, -1.0, 0.0, 2.0, 4.5]                # m/s, between the tabulated climbs (clipped to those of each speed); assumed
-  sideslips_deg: [-12.0, 7.0]   # deg, horizontal sideslips beta_h of the direct sideslip trims, at every speed and climb above (the schedule turns the beta = 0 trims: conf/schedule/level.yaml sideslip); assumed (the envelope's crosswind flights fly 4-9 deg)
+  sideslips_deg: [-9.0]         # deg, horizontal sideslips beta_h of the direct sideslip trims, at every speed and climb above (the schedule turns the beta = 0 trims: conf/schedule/level.yaml sideslip); assumed: the 5 m/s crosswind flight of conf/envelope.yaml flies -8.9 deg; one value (+6 s a run; both signs and larger beta in tests/test_schedule_sideslip.py)
   target_pct: 0.5         # %, max |scheduled - direct| / max |value over the table| per quantity; assumed (measured worst 0.23 %, Delta at 1.25 m/s)
 
 hydra:

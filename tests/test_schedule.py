@@ -321,18 +321,22 @@ def test_climb_trim_reproduced_and_the_level_only_schedule_is_not(params, speed,
 def test_verify_checks_the_schedule_against_direct_trims(params, shipped):
     from rotorwind.surrogate.verify import schedule_errors
 
-    cfg = {"speeds_mps": [8.75, 33.75], "climbs_mps": [-1.0, 0.0, 2.0], "target_pct": 0.5}
+    cfg = {
+        "speeds_mps": [8.75, 33.75],
+        "climbs_mps": [-1.0, 0.0, 2.0],
+        "sideslips_deg": [-12.0],
+        "target_pct": 0.5,
+    }
     rows = schedule_errors(params, shipped, cfg)
-    assert [r["name"] for r in rows] == [
-        "schedule.controls",
-        "schedule.delta",
-        "schedule.rate",
-        "schedule.control",
+    names = ("controls", "delta", "rate", "control")
+    assert [r["name"] for r in rows] == [f"schedule.{k}" for k in names] + [
+        f"schedule.sideslip.{k}" for k in names
     ]
-    # measured at these points: <= 0.02 % of each quantity's max
+    # measured at these points: <= 0.02 % of each quantity's max, in sideslip as without
     assert all(r["passed"] and r["max_err_pct"] < 0.1 for r in rows), rows
     strict = schedule_errors(params, shipped, {**cfg, "target_pct": 1e-9})
     assert not any(r["passed"] for r in strict)
-    with pytest.raises(ConfigError) as exc:
-        schedule_errors(params, shipped, {**cfg, "speeds_mps": []})
-    assert exc.value.key == "schedule.speeds_mps"
+    for key, bad in (("speeds_mps", []), ("sideslips_deg", [95.0]), ("sideslips_deg", None)):
+        with pytest.raises(ConfigError) as exc:
+            schedule_errors(params, shipped, {**cfg, key: bad})
+        assert exc.value.key.startswith(f"schedule.{key}")
