@@ -9,6 +9,7 @@ models.  Torch only (batched over any leading shape, float64, differentiable in 
 
 from __future__ import annotations
 
+import copy
 import warnings
 
 import torch
@@ -141,3 +142,59 @@ def wind_jacobian(model: VehicleModel, x, u, w, create_graph: bool = False):
             for i in range(3)
         ]
     return g, torch.stack(rows, -2)
+
+
+class Float32Networks:
+    """A network coefficient set's folded networks (`NetworkCoefficientSet._fused`) evaluated
+    in float32, inputs and outputs float64: the networks' tanh and products are the
+    arithmetic-bound part of a large model call; the physics around them (flow angles,
+    inflow Newton with its 1e-13 check, schedule) stays float64.  Every other attribute is
+    the wrapped set's.  A set without folded networks (analytic, other depths) is
+    evaluated as it is."""
+
+    def __init__(self, coefs):
+        self._coefs, self._cache = coefs, {}
+
+    def __getattr__(self, name):
+        if name.startswith("__") or name in ("_coefs", "_cache"):  # copy/pickle: no recursion
+            raise AttributeError(name)
+        return getattr(self._coefs, name)
+
+    def _params(self, group, outputs):
+        key = (group, outputs)
+        if key not in self._cache:
+            fused = getattr(self._coefs, "_fused", lambda *_: None)(group, outputs)
+            self._cache[key] = (
+                None
+                if fused is None or fused[4].dim() != 2
+                else [t.float() if isinstance(t, torch.Tensor) else t for t in fused]
+            )
+        return self._cache[key]
+
+    def _evaluate(self, group, a, b, outputs):
+        params = self._params(group, outputs)
+        if params is None:
+            return getattr(self._coefs, group)(a, b, outputs)
+        _, _, w0, b0, w1, b1, w2, c = params
+        a, b = torch.broadcast_tensors(torch.as_tensor(a), torch.as_tensor(b))
+        x = torch.stack((a.reshape(-1), b.reshape(-1)), -1).float()  # (M, 2)
+        h = torch.tanh(torch.addmm(b1, torch.tanh(torch.addmm(b0, x, w0)), w1))
+        return torch.addmm(c, h, w2).double().reshape(*a.shape, 6)
+
+    def shroud(self, alpha, k, outputs=None):
+        return self._evaluate("shroud", alpha, k, outputs)
+
+    def rotor(self, alpha, gamma, outputs=None):
+        return self._evaluate("rotor", alpha, gamma, outputs)
+
+
+def with_float32_networks(model: VehicleModel) -> VehicleModel:
+    """The same vehicle model with its networks evaluated in float32 (`Float32Networks`);
+    schedule and out-of-box counter shared with `model`.  A model without network loads is
+    returned as it is."""
+    loads = model.loads
+    if not isinstance(loads, NetworkLoads):
+        return model
+    fast = copy.copy(loads)  # same schedule, counter and derivatives
+    fast.coefs = Float32Networks(loads.coefs)
+    return VehicleModel(model.params, fast)

@@ -43,7 +43,7 @@ from .. import config
 from ..errors import ConfigError, RotorwindError
 from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
-from .nn_model import wind_jacobian
+from .nn_model import wind_jacobian, with_float32_networks
 
 COSTATES = ("literal", "leaky", "algebraic")
 # Sweeps after which a window sample's linearisation is taken afresh at its trajectory (the
@@ -60,6 +60,7 @@ METRIC_CHUNK = 20_000
 METRICS = ("gradient", "gauss_newton")
 SOLVERS = ("sequential", "parallel", "auto")
 MISSING_TRUE_STATE = ("measured", "error")
+BATCH_NETWORK_DTYPES = ("float64", "float32")
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,7 @@ class VTConfig:
     missing_true_state: str = "measured"  # log without truth: "measured" (logged) | "error"
     metric: str = "gauss_newton"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
     gauss_newton_gain: float = 20.0  # 1/(m s), kappa in lam' = kappa K^-1 G; assumed
+    batch_network_dtype: str = "float64"  # the sequential (batched) solver's networks
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
@@ -110,6 +112,7 @@ class VTConfig:
             tol=config.positive(cfg, "tol_mps", prefix),
             use_true_state=bool(config.get(cfg, "use_true_state", prefix)),
             missing_true_state=_missing_true_state(cfg, prefix),
+            batch_network_dtype=_batch_network_dtype(cfg, prefix),
         )
 
     def recursion(self, dt: float) -> tuple[float, float]:
@@ -127,6 +130,16 @@ def _missing_true_state(cfg: dict, prefix: str) -> str:
     if value not in MISSING_TRUE_STATE:
         raise ConfigError(
             prefix + "missing_true_state", f"unknown {value!r}; one of {MISSING_TRUE_STATE}"
+        )
+    return value
+
+
+def _batch_network_dtype(cfg: dict, prefix: str) -> str:
+    """The networks' float type in the sequential (batched) solver."""
+    value = str(cfg.get("batch_network_dtype", VTConfig.batch_network_dtype))
+    if value not in BATCH_NETWORK_DTYPES:
+        raise ConfigError(
+            prefix + "batch_network_dtype", f"unknown {value!r}; one of {BATCH_NETWORK_DTYPES}"
         )
     return value
 
@@ -211,14 +224,14 @@ class VariationalEstimator:
         self.r_inv = 1.0 / cfg.accel_sigma**2
 
     # -- model pieces ------------------------------------------------------------------------
-    def _gradient(self, x, u, z, w, need_jacobian: bool):
+    def _gradient(self, x, u, z, w, need_jacobian: bool, model=None):
         """G = J^T R^-1 (z - g) at (x, u, w) for (..., 3) w; optionally M = -J^T R^-1 J.
 
         G is one reverse-mode VJP; where J is wanted anyway (its three rows are three reverse
         passes), G is J^T R^-1 r from those rows instead of a fourth pass: the same autograd
         derivatives, summed in another order (~1e-16 relative)."""
         w = w.detach().requires_grad_(True)
-        g = self.model.specific_force(x, u, w)
+        g = (model or self.model).specific_force(x, u, w)
         resid = (z - g).detach()
         if not need_jacobian:
             (G,) = torch.autograd.grad(g, w, grad_outputs=self.r_inv * resid)
@@ -233,14 +246,15 @@ class VariationalEstimator:
         G = (Jt @ (self.r_inv * resid).unsqueeze(-1)).squeeze(-1)
         return G, -self.r_inv * Jt @ J, resid
 
-    def _preconditioner(self, x, u, z=None):
+    def _preconditioner(self, x, u, z=None, model=None):
         """(K0^-1 for the gauss_newton metric, M0 = -K0) with K0 = J0^T R^-1 J0, J0 = dg/dw at
         zero wind: a function of the data alone, so both solvers use the same metric (None,
         None: the gradient metric, which needs neither).  With z, also G0 and r0 at zero wind
         (`_from_jacobian`): the parallel solver's first sweep starts there."""
         if self.cfg.metric != "gauss_newton":
             return (None, None) if z is None else (None, None, None, None)
-        g, J = wind_jacobian(self.model, x, u, torch.zeros(*x.shape[:-1], 3, dtype=x.dtype))
+        w0 = torch.zeros(*x.shape[:-1], 3, dtype=x.dtype)
+        g, J = wind_jacobian(model or self.model, x, u, w0)
         K0 = self.r_inv * J.transpose(-1, -2) @ J
         out = (torch.linalg.inv(K0), -K0)
         if z is None:
@@ -248,7 +262,7 @@ class VariationalEstimator:
         G0, _, r0 = self._from_jacobian(J, (z - g).detach())
         return (*out, G0, r0)
 
-    def _preconditioner_chunked(self, x, u, z=None, samples: int = METRIC_CHUNK):
+    def _preconditioner_chunked(self, x, u, z=None, samples: int = METRIC_CHUNK, model=None):
         """`_preconditioner` over (B, N) inputs in equal chunks of time of <= `samples`
         flight-samples (for memory, and for speed: `METRIC_CHUNK`)."""
         if self.cfg.metric != "gauss_newton":
@@ -257,13 +271,16 @@ class VariationalEstimator:
         if z is None and B > 1 and _same_flights(x) and _same_flights(u):
             # Noisy copies of one flight read through its true state (the batched bench, a
             # sensor-noise ensemble): the metric is data-only, so one flight's serves all.
-            one = self._preconditioner_chunked(x[:1], u[:1], None, samples)
+            one = self._preconditioner_chunked(x[:1], u[:1], None, samples, model)
             return tuple(t.expand(B, *t.shape[1:]) for t in one)
         chunks = max(1, -(-B * N // samples))  # ceil: no short tail chunk of its own
         step = max(1, -(-N // chunks))
         parts = [
             self._preconditioner(
-                x[:, i : i + step], u[:, i : i + step], None if z is None else z[:, i : i + step]
+                x[:, i : i + step],
+                u[:, i : i + step],
+                None if z is None else z[:, i : i + step],
+                model,
             )
             for i in range(0, x.shape[1], step)
         ]
@@ -288,6 +305,25 @@ class VariationalEstimator:
         F = self.cfg.gauss_newton_gain * (P @ G.unsqueeze(-1)).squeeze(-1)
         return F.numpy(), None if M is None else self._metric_linear(P, M), r
 
+    def _batch_model(self):
+        """The model of the sequential (batched) solver: `batch_network_dtype` float32 gives
+        its networks in float32 (`nn_model.with_float32_networks`), else the model itself."""
+        if self.cfg.batch_network_dtype == "float32":
+            if getattr(self, "_float32_model", None) is None:
+                self._float32_model = with_float32_networks(self.model)
+            return self._float32_model
+        return self.model
+
+    def _step_forcing(self, x, u, z, w, Ps, n, model):
+        """The sequential loop's forcing at step n for (B, m) inputs and (B, 3) numpy w:
+        `_forcing` with kappa K0^-1 G as three products and a sum, not a (B, 3, 3) batched
+        matmul (~0.35 ms a step at 1000 flights, as much as ~30 elementwise ops)."""
+        G, _, r = self._gradient(x, u, z, torch.from_numpy(w), False, model)
+        if Ps is None:
+            return G.numpy(), r
+        F = self.cfg.gauss_newton_gain * (Ps[n] * G.unsqueeze(-2)).sum(-1)
+        return F.numpy(), r
+
     def _metric_linear(self, P, M):
         """dF/dw of the gauss_newton forcing from M = -J^T R^-1 J: kappa K0^-1 M (numpy)."""
         return (self.cfg.gauss_newton_gain * (P @ M)).numpy()
@@ -301,14 +337,15 @@ class VariationalEstimator:
         out = np.zeros((B, N, 3))
         resid = torch.empty(B, N, 3, dtype=torch.float64)  # norms once, after the loop
         valid = b.valid.numpy()
-        P_all = self._preconditioner_chunked(x, u)[0]  # data-only: one batched pass, not per step
+        model = self._batch_model()
+        # data-only: one batched pass, not per step
+        P_all = self._preconditioner_chunked(x, u, model=model)[0]
         # time-major copies: a step's (B, m) inputs contiguous, not strided N m apart
         xs, us, zs = (v.transpose(0, 1).contiguous() for v in (x, u, z))
         Ps = None if P_all is None else P_all.transpose(0, 1).contiguous()
         for n in range(N):
             out[:, n] = w
-            P = None if Ps is None else Ps[n]
-            G, _, resid[:, n] = self._forcing(xs[n], us[n], zs[n], torch.from_numpy(w), P, False)
+            G, resid[:, n] = self._step_forcing(xs[n], us[n], zs[n], w, Ps, n, model)
             ok = valid[:, n : n + 1]
             lam_new = rho * lam + beta * G
             lam = np.where(ok, lam_new, lam)
