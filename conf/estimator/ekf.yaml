@@ -15,4 +15,5 @@ solver: parallel          # parallel (Newton waveform relaxation on a sliding wi
 window_samples: 1000      # samples in the parallel solver's sliding window; assumed (speed only)
 tol: 1.0e-11              # parallel-solver convergence, state change / max(1, |state|); assumed (speed only)
 max_sweeps: 4             # parallel-solver sweeps without a committed sample before it steps on sequentially (e.g. deep in a long dropout); assumed (speed only)
+initial_wind_sigma_mps: 0.25  # m/s, prior std of the initial wind estimate w_e(0) = 0: the start-up gains follow the Riccati differential equation from it until the wind error bar is within refresh_threshold of the steady one, then a steady refresh at the estimate (estimation/ekf_startup.py); 0: the paper's steady gain from t = 0; tuned on the tuning set (grid 0-3 m/s, best of both variants: J 0.532 -> 0.428 realistic, 0.418 -> 0.415 noise-free; docs/tuning.md)
 initial_state: measurement  # measurement: x_e(0) = the first valid measurement | truth: the log's true x(0) when it has one (the paper's simulations; the evaluation sets it)

@@ -2,7 +2,7 @@
 # K tabulated a priori over airspeed and altitude (level trims of the filter's model f_NN in zero wind), bilinear in
 # flight at the current estimate; no Jacobian or Riccati solve during the flight.
 # Every other setting is the refreshed filter's (conf/estimator/ekf.yaml, composed below, so its tuning propagates):
-# the same V, Q_w, Q_x, R, Jacobian and solver keys; its refresh_* keys are not used by this filter.
+# the same V, Q_w, Q_x, R, Jacobian and solver keys; its refresh_* keys and initial_wind_sigma_mps (the refreshed filter's start-up) are not used by this filter.
 defaults:
   - ekf
   - _self_

@@ -64,6 +64,7 @@ from .ekf_gain import kalman_bucy_gain
 from .ekf_parallel import _Relaxation
 from .ekf_refresh import refresh_scales
 from .ekf_sequential import _initial_state, sequential
+from .ekf_startup import Startup, startup_schedule
 
 __all__ = ["EKFConfig", "KalmanBucyFilter", "kalman_bucy_gain", "_initial_state"]
 
@@ -88,6 +89,7 @@ class EKFConfig:
     jacobian: str = "autograd"
     measurement_intensity: str = "sigma2_dt"
     initial_state: str = "measurement"  # measurement | truth (paper: x_e(0) = x(0), if known)
+    initial_wind_sigma: float = 0.0  # m/s, prior std of w_e(0) = 0; 0: the paper's steady gain
     solver: str = "parallel"
     window: int = 1000  # samples in the sliding window of the parallel solver
     tol: float = 1e-11  # sweep convergence: state change / max(1, |state|), parallel solver
@@ -127,6 +129,7 @@ class EKFConfig:
             jacobian=jac,
             measurement_intensity=intensity,
             initial_state=_choice(cfg, "initial_state", ("truth", "measurement"), prefix),
+            initial_wind_sigma=config.number(cfg, "initial_wind_sigma_mps", prefix, lo=0.0),
             solver=solver,
             window=int(config.number(cfg, "window_samples", prefix, lo=1)),
             tol=config.positive(cfg, "tol", prefix),
@@ -162,6 +165,7 @@ class KalmanBucyFilter:
         which weighs the measurements 1/dt times less."""
         scale = dt if self.cfg.measurement_intensity == "sigma2_dt" else 1.0
         self.R = np.diag(self.sigma2 * scale)
+        self.dt = dt
 
     # -- linearisation and gain (ekf_model, ekf_gain) -------------------------------------------
     def _jacobians(self, x, u, w):
@@ -185,6 +189,25 @@ class KalmanBucyFilter:
         return ekf_model.process_noise(H, self.cfg)
 
     # -- filter (refresh rule: ekf_refresh; solvers: ekf_sequential, ekf_parallel) ---------------
+    def startups(self, x0, u0, n_samples: int, measured: bool) -> list:
+        """Per flight, the start-up gains (`ekf_startup`) from the initial design at x0 (B, 12),
+        u0 (B, 4) with zero wind (`measured`: x0 is a measurement, not the true state); none
+        (the paper's steady gain from t = 0) when initial_wind_sigma is 0."""
+        B = len(x0)
+        if self.cfg.initial_wind_sigma <= 0:
+            return [Startup([], [], 0) for _ in range(B)]
+        w0 = torch.zeros(B, 3, dtype=torch.float64)
+        A, H = self._jacobians_many(x0, u0, w0)
+        Aa, Q = self.augmented(A, H), self.process_noise(H)
+        P_inf = np.stack([self.gain(A[e], H[e])[1] for e in range(B)])
+        P0 = np.zeros((B, 15, 15))
+        if measured:  # x_e(0) = a measurement: its variance
+            P0[:, :12, :12] = np.diag(self.sigma2)
+        P0[:, 12:, 12:] = self.cfg.initial_wind_sigma**2 * np.eye(3)
+        return startup_schedule(
+            Aa, Q, P_inf, P0, self.C, self.R, self.dt, n_samples, self.cfg.refresh_threshold
+        )
+
     def _scales(self, x0, u0):
         """Reference values of the refresh test's 12 quantities (`ekf_refresh.refresh_scales`)."""
         return refresh_scales(self.model, self.cfg, x0, u0)
@@ -200,15 +223,17 @@ class KalmanBucyFilter:
         u = hold_last(b.controls, b.valid)
         scales = self._scales(z[0, 0], u[0, 0])
         with torch.no_grad():
+            starts = self.startups(_initial_state(b, z), u[:, 0], b.valid.shape[1], b.x0 is None)
             if self.cfg.solver == "parallel":
-                out = _Relaxation(self, b, z, u, scales).run()
+                out = _Relaxation(self, b, z, u, scales, starts).run()
             else:
-                out = self._sequential(b, z, u, scales)
+                out = self._sequential(b, z, u, scales, starts)
         wind, pvar, innov, refreshes, info = out
         per = [
             {
                 "refreshes": int(refreshes[i]),
                 "innovation_rms": float(np.sqrt(np.mean(innov[i] ** 2))),
+                "startup_end_s": _startup_end(starts[i], b.t),
             }
             for i in range(len(wind))
         ]
@@ -224,6 +249,11 @@ class KalmanBucyFilter:
             [{"wind_var": pvar[i]} for i in range(len(wind))],
         )
 
-    def _sequential(self, b: Batch, z, u, scales):
+    def _sequential(self, b: Batch, z, u, scales, starts):
         """The reference: Eq. (35) sample by sample with RK4 (`ekf_sequential.sequential`)."""
-        return sequential(self, b, z, u, scales)
+        return sequential(self, b, z, u, scales, starts)
+
+
+def _startup_end(st: Startup, t) -> float | None:
+    """Time [s] of the start-up's steady refresh; None without a start-up or past the log."""
+    return float(t[st.end]) if st.active and st.end < len(t) else None

@@ -33,6 +33,7 @@ class _Gain:
 
     def __init__(self, state, Aa, K, P, exact: bool, counts, points: int):
         self.state, self.K, self.P, self.exact = state, K, P, exact
+        self.fixed, self.P_inf = False, None  # a start-up gain (ekf_startup): trajectory-free
         self.lin = np.concatenate([state[:9], state[12:]])  # the refresh test's reference
         self.pww = np.diagonal(P[12:, 12:]).copy()
         self.KC = np.zeros((15, 15))

@@ -39,6 +39,17 @@ def _rk4_error_step(d, Mcl, KC, gap, dt, rho=None):
     return linear_rk4(d, slope, rows, dt, -3)
 
 
+def _startup_gains(st, initial: _Gain) -> dict:
+    """Absolute sample -> the fixed _Gain of each start-up switch (A_a of the initial design;
+    `P_inf`, its steady P, the warm start of the first refresh after it)."""
+    out = {}
+    for n, (K, P) in zip(st.nodes, st.gains, strict=True):
+        g = _Gain(initial.state, initial.Mcl + initial.KC, K, P, True, np.zeros(3), 0)
+        g.fixed, g.P_inf = True, initial.P
+        out[n] = g
+    return out
+
+
 class _Plan(NamedTuple):
     """A sweep's gains: the refreshes it found (window nodes per flight), the gains in force
     (per flight, segment 0 = the front's), and the error system of each step."""
@@ -57,7 +68,7 @@ class _Relaxation(WindowRelaxation):
     trajectory of the sweep refreshes; their refreshes and gains must agree with the final
     trajectory's before a sample is committed."""
 
-    def __init__(self, flt: KalmanBucyFilter, b: Batch, z, u, scales):
+    def __init__(self, flt: KalmanBucyFilter, b: Batch, z, u, scales, starts):
         B, N = b.valid.shape
         s0 = np.concatenate([_initial_state(b, z).numpy(), np.zeros((B, 3))], 1)
         super().__init__(flt, b, z, u, s0)
@@ -69,11 +80,15 @@ class _Relaxation(WindowRelaxation):
         self.innov = np.zeros((B, N))
         self.refreshes = np.zeros(B, dtype=int)
         self.newton_steps = self.riccati_solves = 0
-        # The initial design (not a refresh)
+        # The initial design (not a refresh); with a start-up, its first gain stands in
         self.gain = [self._exact_gain(s, c) for s, c in zip(s0, self.u[:, 0], strict=True)]
-        for i, g in enumerate(self.gain):
+        for g in self.gain:
             self.tap.add(g.counts, g.points)
-            self.pvar[i, 0] = g.pww
+        self.startup = [_startup_gains(st, g) for st, g in zip(starts, self.gain, strict=True)]
+        self.ends = np.array([st.end if st.active else 0 for st in starts])
+        for i, st in enumerate(self.startup):
+            self.gain[i] = st.get(0, self.gain[i])
+            self.pvar[i, 0] = self.gain[i].pww
 
     # -- gains ---------------------------------------------------------------------------------
     def _gains(self, states, controls, warm=None, exact=False):
@@ -139,11 +154,22 @@ class _Relaxation(WindowRelaxation):
         return g
 
     def _events(self, i, G, last=None):
-        """Window nodes 1 .. last (default: the flight's remaining ones) that refresh."""
-        n_eff = min(self.W, self.N - 1 - self.front[i]) if last is None else last
-        pts = np.concatenate([G[1 : n_eff + 1, :9], G[1 : n_eff + 1, 12:]], 1)
-        ev = _refresh_nodes(pts, self.gain[i].lin, self.scales, self.cfg.refresh_threshold)
-        return [e + 1 for e in ev]
+        """Window nodes 1 .. last (default: the flight's remaining ones) that refresh: the
+        start-up's gain switches and its end (a refresh at that node's point), then the
+        refresh rule's from there."""
+        f = self.front[i]
+        n_eff = min(self.W, self.N - 1 - f) if last is None else last
+        end = self.ends[i] - f  # window node of the start-up's end (<= 0: behind the front)
+        fixed = [a - f for a in self.startup[i] if f < a <= f + n_eff]
+        if end > n_eff:
+            return fixed
+        first, lin = (end + 1, G[end]) if end >= 1 else (1, None)
+        lin = self.gain[i].lin if lin is None else np.concatenate([lin[:9], lin[12:]])
+        if end >= 1:
+            fixed.append(end)
+        pts = np.concatenate([G[first : n_eff + 1, :9], G[first : n_eff + 1, 12:]], 1)
+        ev = _refresh_nodes(pts, lin, self.scales, self.cfg.refresh_threshold)
+        return fixed + [e + first for e in ev]
 
     def _fresh(self, g, state, slack=1.0):
         """Whether gain g (or None) was taken at `state`, to slack * tol."""
@@ -162,9 +188,14 @@ class _Relaxation(WindowRelaxation):
         for i in range(self.B):
             ev = self._events(i, self.G[i])
             events.append(ev)
-            warm = self.gain[i].P
+            g0 = self.gain[i]
+            warm = g0.P_inf if g0.fixed else g0.P
             for e in ev:
                 a, state = self.front[i] + e, self.G[i, e]
+                if a in self.startup[i]:  # fixed: the initial design's, whatever the trajectory
+                    self.cache[i][a] = self.startup[i][a]
+                    warm = self.startup[i][a].P_inf
+                    continue
                 g = self.cache[i].get(a)
                 settled = self._fresh(g, state) and g.exact
                 if not settled and np.isfinite(self.chg[i, e]):
@@ -247,7 +278,7 @@ class _Relaxation(WindowRelaxation):
             g = gains[j + 1]
             # Taken at the point before the sweep, which moved < tol since.
             if self.cache[i].get(self.front[i] + e_new) is not g or not (
-                g.exact and self._fresh(g, self.G[i, e_new], slack=2.0)
+                g.exact and (g.fixed or self._fresh(g, self.G[i, e_new], slack=2.0))
             ):
                 c = e_new
                 chosen.append((c, None))
@@ -269,12 +300,13 @@ class _Relaxation(WindowRelaxation):
             self.pvar[i, f0 + lo + 1 : f0 + e + 1] = gain.pww
             if g is None:  # a refresh the sweep did not foresee or settle, at the commit point
                 cached = self.cache[i].get(f0 + e)
-                warm = gain.P if cached is None else cached.P
+                warm = gain.P_inf if gain.fixed else gain.P
+                warm = warm if cached is None else cached.P
                 g = self._exact_gain(self.G[i, e], self.u[i, f0 + e], warm)
             self.tap.add(g.counts, g.points)
             gain, lo = g, e
         self.pvar[i, f0 + lo + 1 : f0 + c + 1] = gain.pww
-        self.refreshes[i] += len(refreshes)
+        self.refreshes[i] += sum(f0 + e not in self.startup[i] for e, _ in refreshes)
         self.gain[i] = gain
         self.cache[i] = {a: g for a, g in self.cache[i].items() if a > f0 + c}
 
@@ -306,8 +338,15 @@ class _Relaxation(WindowRelaxation):
                 raise RotorwindError(f"EKF diverged at t = {self.t[a]:.2f} s")
             self.G[i, n + 1] = s
             lin = np.concatenate([s[:9], s[12:]])
-            if np.max(np.abs(lin - gain.lin) / self.scales) > self.cfg.refresh_threshold:
-                gain = self._exact_gain(s, self.u[i, a + 1], gain.P)
+            if a + 1 in self.startup[i]:
+                gain = self.startup[i][a + 1]
+                refreshes.append((n + 1, gain))
+            elif a + 1 == self.ends[i] or (
+                a + 1 > self.ends[i]
+                and np.max(np.abs(lin - gain.lin) / self.scales) > self.cfg.refresh_threshold
+            ):
+                warm = gain.P_inf if gain.fixed else gain.P
+                gain = self._exact_gain(s, self.u[i, a + 1], warm)
                 refreshes.append((n + 1, gain))
         return refreshes
 

@@ -15,8 +15,9 @@ def _initial_state(b: Batch, z: torch.Tensor) -> torch.Tensor:
     return b.x0 if b.x0 is not None else z[:, 0]
 
 
-def sequential(flt, b: Batch, z, u, scales):
-    """The reference: Eq. (35) sample by sample with RK4, gains refreshed on the way."""
+def sequential(flt, b: Batch, z, u, scales, starts):
+    """The reference: Eq. (35) sample by sample with RK4, gains refreshed on the way; starts:
+    each flight's `ekf_startup.Startup` (its gains before the first steady refresh)."""
     B, N = b.valid.shape
     valid = b.valid.to(torch.float64).unsqueeze(-1)
     dt = b.dt
@@ -26,6 +27,7 @@ def sequential(flt, b: Batch, z, u, scales):
     Pww = np.zeros((B, 3, 3))
     lin_pt = [None] * B
     refreshes = np.zeros(B, dtype=int)
+    switch = [dict(zip(s.nodes, s.gains, strict=True)) for s in starts]
     wind = np.zeros((B, N, 3))
     pvar = np.zeros((B, N, 3))
     innov = np.zeros((B, N))
@@ -44,8 +46,16 @@ def sequential(flt, b: Batch, z, u, scales):
         corr = torch.einsum("bij,bj->bi", K, e)
         return f + corr[:, :12], corr[:, 12:] - flt.wind_decay * w
 
+    def take(i, n):
+        """A start-up gain takes over at sample n (A, H stay the initial design's)."""
+        Ki, P = switch[i][n]
+        K[i] = torch.from_numpy(Ki)
+        Pww[i] = P[12:, 12:]
+
     for i in range(B):
         refresh(i, 0)
+        if 0 in switch[i]:
+            take(i, 0)
     refreshes[:] = 0  # the initial design is not a refresh
     for n in range(N):
         wind[:, n] = we.numpy()
@@ -53,7 +63,12 @@ def sequential(flt, b: Batch, z, u, scales):
         innov[:, n] = ((z[:, n] - xe) * valid[:, n]).norm(dim=-1).numpy()
         pt = np.concatenate([xe[:, :9].numpy(), we.numpy()], axis=1)
         for i in range(B):
-            if np.max(np.abs(pt[i] - lin_pt[i]) / scales) > flt.cfg.refresh_threshold:
+            if n < starts[i].end:  # start-up: the Riccati differential equation's gains
+                if n > 0 and n in switch[i]:
+                    take(i, n)
+            elif n == starts[i].end and starts[i].active:  # the first steady refresh
+                refresh(i, n)
+            elif np.max(np.abs(pt[i] - lin_pt[i]) / scales) > flt.cfg.refresh_threshold:
                 refresh(i, n)
         if n == N - 1:
             break

@@ -1,0 +1,105 @@
+"""The EKF's start-up: time-varying gains from the Riccati differential equation (issue 11).
+
+The paper's filter uses the steady gain from t = 0, designed at the first measurement with zero
+wind.  That gain is what the filter settles to, not what it should do while its wind estimate
+is still the arbitrary w_e(0) = 0: with the tuned (small) wind process noise the steady wind
+gain is small, and where the wind is weakly observable (the side wind at 20 m/s: dp/dv_g
+~ 0) the estimate then needs tens of seconds to leave zero (window-mean v_g error -0.20 m/s on
+the envelope's level 20 m/s flight, -0.25 +- 0.03 over 8 seeds).  The Kalman-Bucy filter
+proper starts from a prior P_0 and follows
+
+    P' = A_a P + P A_a^T - P C^T R^-1 C P + Q_a,    K(t) = P(t) C^T R^-1,
+
+which tends to the steady solution.  Here P_0 = blockdiag(sigma_z^2 (x_e(0) = the first
+measurement; 0 when it is the true state), sigma_w0^2 I) and A_a, Q_a are those of the
+initial design (the point the paper's first gain is designed at).  P is integrated by scipy's
+LSODA (stiff at the start, smooth after), sampled at the log's samples, and the filter takes a
+new gain whenever a wind standard deviation has
+moved `threshold` (the refresh threshold, 5 %) from the one in force: a handful of gains,
+densest at the start.  The start-up ends at the first sample where every wind standard
+deviation is within `threshold` of the steady one; there the filter takes a normal refresh
+(the steady gain at its estimate then), and the paper's refresh rule runs from there on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..errors import RotorwindError
+
+
+@dataclass
+class Startup:
+    """One flight's start-up: gains (K (15, 12), P (15, 15)) taking over at `nodes` (absolute
+    samples, nodes[0] = 0), and `end`, the sample of the first steady refresh (0: none, the
+    paper's filter); `p_inf` the steady P of the initial design (a warm start there)."""
+
+    nodes: list
+    gains: list
+    end: int
+    p_inf: np.ndarray | None = None
+
+    @property
+    def active(self) -> bool:
+        return self.end > 0
+
+
+def _rde(Aa, G, Q, P0, times):
+    """P (len(times), E, 15, 15) of the Riccati differential equation from P0 (E, 15, 15) at
+    P0's time times[0], for E flights at once (scipy's LSODA: stiff at the start, 2 P G ~ 2 / dt
+    and more where the wind is well observed, and smooth after)."""
+    E = len(P0)
+
+    def rhs(_, p):
+        P = p.reshape(E, 15, 15)
+        return (Aa @ P + P @ Aa.swapaxes(-1, -2) - P @ G @ P + Q).ravel()
+
+    span = (float(times[0]), float(times[-1]))
+    sol = solve_ivp(rhs, span, P0.ravel(), t_eval=times, method="LSODA", rtol=RTOL, atol=ATOL)
+    if not sol.success or not np.isfinite(sol.y).all():
+        raise RotorwindError(
+            f"EKF start-up: the Riccati differential equation failed ({sol.message})"
+        )
+    P = np.moveaxis(sol.y, -1, 0).reshape(len(times), E, 15, 15)
+    return (P + P.swapaxes(-1, -2)) / 2
+
+
+RTOL, ATOL = 1e-9, 1e-16  # LSODA's tolerances (the smallest variances are ~1e-9, rates^2)
+CHUNK = 100  # samples per ODE call: the start-up is checked sample by sample
+
+
+def startup_schedule(Aa, Q, P_inf, P0, C, R, dt, n_samples, threshold):
+    """Start-ups of E flights: Aa, Q, P_inf, P0 (E, 15, 15) of each flight's initial design;
+    C (12, 15), R (12, 12); the log's dt [s] and length.  Returns a list of `Startup`."""
+    E = len(Aa)
+    Rinv = np.linalg.inv(R)
+    G = C.T @ Rinv @ C
+    gain_of = C.T @ Rinv  # K = P C^T R^-1
+    sd_inf = np.sqrt(np.diagonal(P_inf, axis1=1, axis2=2)[:, 12:])
+    out = [Startup([0], [(P0[e] @ gain_of, P0[e].copy())], 0, P_inf[e]) for e in range(E)]
+    sd_last = np.sqrt(np.diagonal(P0, axis1=1, axis2=2)[:, 12:])
+    rows, P, n0 = np.arange(E), P0.copy(), 0
+    while rows.size and n0 < n_samples - 1:
+        n1 = min(n0 + CHUNK, n_samples - 1)
+        Ps = _rde(Aa[rows], G, Q[rows], P[rows], dt * np.arange(n0, n1 + 1))
+        sd = np.sqrt(np.abs(np.diagonal(Ps, axis1=-2, axis2=-1)[..., 12:]))  # (T, E', 3)
+        keep = []
+        for j, e in enumerate(rows):
+            for k in range(1, n1 - n0 + 1):
+                if np.max(np.abs(sd[k, j] / sd_inf[e] - 1.0)) < threshold:
+                    out[e].end = n0 + k
+                    break
+                if np.max(np.abs(sd[k, j] / sd_last[e] - 1.0)) > threshold:
+                    out[e].nodes.append(n0 + k)
+                    out[e].gains.append((Ps[k, j] @ gain_of, Ps[k, j].copy()))
+                    sd_last[e] = sd[k, j]
+            else:
+                keep.append(j)
+        P[rows] = Ps[-1]
+        rows, n0 = rows[keep], n1
+    for e in rows:  # a flight shorter than its start-up: no steady refresh
+        out[e].end = n_samples
+    return out
