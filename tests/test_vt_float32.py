@@ -69,7 +69,7 @@ def test_float32_model_keeps_what_it_cannot_fold():
 
 def test_batched_wind_moves_far_below_the_bars(model, logs):
     b = stack_logs(logs, "state", "accel")
-    f64 = _vt(model, solver="sequential").estimate_batch(b)
+    f64 = _vt(model, solver="sequential", batch_network_dtype="float64").estimate_batch(b)
     f32 = _vt(model, solver="sequential", batch_network_dtype="float32").estimate_batch(b)
     diff = max(float(np.abs(a.wind - c.wind).max()) for a, c in zip(f64, f32, strict=True))
     # measured 1.3e-6 m/s on these 0.5 s flights (the five cases and the envelope flights,
@@ -80,7 +80,7 @@ def test_batched_wind_moves_far_below_the_bars(model, logs):
 
 def test_single_flight_solver_ignores_the_setting(model, logs):
     b = stack_logs(logs[0], "state", "accel")
-    ref = _vt(model, solver="parallel").estimate_batch(b)[0]
+    ref = _vt(model, solver="parallel", batch_network_dtype="float64").estimate_batch(b)[0]
     got = _vt(model, solver="parallel", batch_network_dtype="float32").estimate_batch(b)[0]
     np.testing.assert_array_equal(got.wind, ref.wind)
 

@@ -140,6 +140,8 @@ def bench(cfg, out_dir: Path) -> dict:
         batch_s = _median_time(lambda: estimate(vt, logs), max(1, repeats // 3), bar)
         bar.update(repeats - max(1, repeats // 3))
         out["vt_batch_flights"] = n
+        # the batched (sequential) solver's networks: float32 or float64 (conf/estimator/vt.yaml)
+        out["vt_batch_network_dtype"] = vt.cfg.batch_network_dtype
         out["vt_batch_s"] = batch_s
         out["vt_batch_flight_steps_per_s"] = n * log.n / batch_s
         # The copies share the true state, which the VT above reads (the paper's setting): its
