@@ -93,3 +93,20 @@ def test_metric_of_copies_computed_once_equals_every_flights_own(estimator, copi
         # measured <= 1.1e-16 m/s
         np.testing.assert_allclose(est.wind, own.wind, rtol=0, atol=1e-12)
     assert np.abs(batch[0].wind - batch[1].wind).max() > 1e-3  # the noise differs: 0.018
+
+
+def test_ab_summary_rates_and_ratios():
+    """`vt_batch_ab`'s summary: medians, their ratio and flight-steps per second."""
+    from rotorwind.evaluation.vt_batch_ab import _summary
+
+    times = {
+        "old": {"wall": [4.0, 2.0, 3.0], "cpu": [2.0, 2.0, 2.0]},
+        "new": {"wall": [1.0, 2.0, 1.5], "cpu": [1.0, 1.0, 1.0]},
+    }
+    winds = {"old": np.zeros((2, 3, 3)), "new": np.full((2, 3, 3), 1e-6)}
+    out = _summary(times, winds, 600)
+    assert out["median_ratio_new_over_old_wall"] == pytest.approx(0.5)
+    assert out["median_ratio_new_over_old_cpu"] == pytest.approx(0.5)
+    assert out["old_flight_steps_per_wall_s"] == pytest.approx(200.0)
+    assert out["new_flight_steps_per_cpu_s"] == pytest.approx(600.0)
+    assert out["max_wind_difference_mps"] == pytest.approx(1e-6)

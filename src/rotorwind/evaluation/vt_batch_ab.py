@@ -2,6 +2,7 @@
 
     python -m rotorwind.evaluation.vt_batch_ab OLD_VT.py [flights] [seconds] [repeats] [k=v,...]
     (OLD_VT.py e.g. from `git show REV:src/rotorwind/estimation/vt.py > /tmp/vt_old.py`)
+    python -m rotorwind.evaluation.vt_batch_ab --float32 OUT.json   (the accuracy check)
 
 Both VTs run on the same network model object, on `flights` noisy copies of the bench
 flight's first `seconds` (`bench.noisy_copies`), interleaved (ABBA...), once with the copies
@@ -84,7 +85,81 @@ def ab(old_path: str, flights: int, seconds: float, repeats: int, overrides: dic
     return out
 
 
+def _envelope_and_cases() -> tuple[dict, dict]:
+    """The envelope config and name -> case of every envelope flight and the five cases."""
+    from hydra import compose, initialize_config_dir
+
+    from ..config import to_plain
+    from ..evaluation.evaluate import case_config
+    from ..experiments.envelope import flights
+    from ..flight.cases import fit_to_duration
+    from ..paths import CONF_DIR
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        cfg = to_plain(compose("envelope"))
+    cases = {name: case for name, (_, case, _) in flights(cfg).items()}
+    for i in range(1, 6):
+        cases[f"case{i}"] = fit_to_duration(case_config(f"case{i}", None, None))
+    return cfg, cases
+
+
+def _flown(cfg, cases, variant) -> dict:
+    """(samples, dt) -> [(name, case, log)]: the variant's flights grouped for one batch each
+    (noise-free: the five cases only, for time on the shared machine)."""
+    from ..flight.run import Setup, fly
+
+    sensors = {**cfg["sensors"], **(variant.get("sensors") or {})}
+    groups = {}
+    for name, case in cases.items():
+        if variant["name"] != "realistic" and not name.startswith("case"):
+            continue
+        log = fly(Setup.from_config({**cfg, "sensors": sensors, "case": case}), False).log
+        groups.setdefault((log.n, float(log.t[1] - log.t[0])), []).append((name, case, log))
+    return groups
+
+
+def float32_accuracy() -> dict:
+    """{variant/flight: max |delta wind|, max |delta window mean| [m/s]} of the batched
+    (sequential) solver with float32 against float64 networks, and the worst of each."""
+    from ..estimation.factory import build_estimator, coefficient_set, estimate
+    from ..evaluation.evaluate import estimator_config
+    from ..flight.sensors import SensorNoise
+    from ..vehicle.params import VehicleParams
+
+    torch.set_num_threads(1)
+    cfg, cases = _envelope_and_cases()
+    params = VehicleParams.from_config(cfg["vehicle"])
+    coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
+    design = SensorNoise.from_config(cfg["sensors"])
+    out = {}
+    for variant in cfg["variants"]:
+        for items in _flown(cfg, cases, variant).values():
+            vcfg = {**estimator_config(cfg, "vt", items[0][1], variant), "solver": "sequential"}
+            logs = [log for _, _, log in items]
+            winds = {}
+            for dtype in ("float64", "float32"):
+                est = build_estimator({**vcfg, "batch_network_dtype": dtype}, params, design, coefs)
+                winds[dtype] = [e.wind for e in estimate(est, logs)]
+            pairs = zip(items, winds["float64"], winds["float32"], strict=True)
+            for (name, case, log), a, b in pairs:
+                d = a - b
+                window = log.t >= case["window_s"][0] - 1e-9
+                out[f"{variant['name']}/{name}"] = {
+                    "max_abs_dwind_mps": float(np.abs(d).max()),
+                    "max_abs_dwindow_mean_mps": float(np.abs(d[window].mean(0)).max()),
+                }
+    worst = {k: max(v[k] for v in out.values()) for k in next(iter(out.values()))}
+    return {"flights": out, "worst": worst}
+
+
 def main(argv) -> None:
+    if argv[1] == "--float32":
+        from ..atomic import write_json
+
+        res = float32_accuracy()
+        write_json(argv[2], res)
+        print(json.dumps(res["worst"]))
+        return
     old = argv[1]
     flights = int(argv[2]) if len(argv) > 2 else 1000
     seconds = float(argv[3]) if len(argv) > 3 else 1.0
