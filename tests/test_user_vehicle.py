@@ -117,7 +117,18 @@ def test_small_fan_pipeline_end_to_end(tmp_path):
         f"hydra.searchpath=[file://{user}]",
         "target_pct=100",
         "train_overrides=" + _quoted([*TINY_TRAIN, "logger=csv", "threads=1"]),
-        'verify_overrides=["threads=1","schedule.target_pct=100"]',
+        # the check's sizes cut too (its errors are not asserted): a 21-point grid, and the
+        # schedule against one direct trim between its nodes instead of 30
+        "verify_overrides="
+        + _quoted(
+            [
+                "threads=1",
+                "grid_points=21",
+                "schedule.target_pct=100",
+                "schedule.speeds_mps=[26.25]",
+                "schedule.climbs_mps=[0.0]",
+            ]
+        ),
         "estimators=[vt]",
         'estimate_overrides=["score_from_s=2"]',
         cwd=tmp_path,
