@@ -83,8 +83,15 @@ def test_user_case_through_simulate_and_evaluate(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     s = json.loads((tmp_path / "sim" / "summary.json").read_text())
     assert s["case"] == "mycase" and s["speed_mps"]["min"] == pytest.approx(27.0, abs=0.1)
+    # one estimator: the case's path through evaluate is tested here, not the estimators
     r = run_script(
-        "evaluate", sp, "cases=[mycase]", "duration_s=3", "hydra.run.dir=ev", cwd=tmp_path
+        "evaluate",
+        sp,
+        "cases=[mycase]",
+        "duration_s=3",
+        "estimators=[vt]",
+        "hydra.run.dir=ev",
+        cwd=tmp_path,
     )
     assert r.returncode == 0, r.stderr[-2000:]
     res = json.loads((tmp_path / "ev" / "results.json").read_text())

@@ -29,11 +29,24 @@ def _shipped_state():
     return m.stat().st_mtime_ns if m.exists() else None
 
 
-@pytest.mark.slow
-def test_tiny_training_end_to_end(tmp_path):
+# The tests that only read a finished tiny training share one (module scope; one xdist worker
+# for the group under `--dist loadgroup`, pyproject.toml): three trainings become one.
+TINY_GROUP = pytest.mark.xdist_group("tiny_training")
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """(folder, summary, shipped manifest state before) of one tiny training with TensorBoard
+    figures every 6 epochs; the folder holds only its run/ and export/."""
+    root = tmp_path_factory.mktemp("tiny_run")
     before = _shipped_state()
-    cfg = tiny_train_cfg(tmp_path, "figure_every_n_epochs=6")
-    s = train(cfg)
+    return root, train(tiny_train_cfg(root, "figure_every_n_epochs=6")), before
+
+
+@pytest.mark.slow
+@TINY_GROUP
+def test_tiny_training_end_to_end(tiny_run):
+    tmp_path, s, before = tiny_run
     assert s["complete"] and s["exported"]
     assert _shipped_state() == before  # nothing written into the shipped checkpoints
     assert {p.name for p in tmp_path.iterdir()} == {"run", "export"}
@@ -67,14 +80,17 @@ def test_tiny_training_end_to_end(tmp_path):
 
 
 @pytest.mark.slow
-def test_resume_continues_to_the_same_result(tmp_path):
-    full = train(tiny_train_cfg(tmp_path / "a"))
+@TINY_GROUP
+def test_resume_continues_to_the_same_result(tmp_path, tiny_run):
+    """The shared run (figures on: they draw no random numbers) against a run stopped after 6
+    epochs and resumed."""
+    a_dir, full, _ = tiny_run
     half = train(tiny_train_cfg(tmp_path / "b", "stop_after_epochs=6"))
     assert not half["complete"] and half["exported"] is None
     resumed = train(tiny_train_cfg(tmp_path / "b", "resume=true"))
     assert resumed["training"]["resumed_from"].endswith("last.ckpt")
     assert resumed["training"]["phases"]["lm_l4"]["epochs_run"] == 2
-    a = load_coefficient_set(tmp_path / "a" / "export").stacked()
+    a = load_coefficient_set(a_dir / "export").stacked()
     b = load_coefficient_set(tmp_path / "b" / "export").stacked()
     for pa, pb in zip(a.parameters(), b.parameters(), strict=True):
         assert torch.allclose(pa, pb, rtol=1e-10, atol=1e-12)
@@ -85,9 +101,13 @@ def test_resume_continues_to_the_same_result(tmp_path):
 
 
 @pytest.mark.slow
-def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path):
-    train(tiny_train_cfg(tmp_path))
-    cfg = compose_verify([f"checkpoints={tmp_path / 'export'}", "grid_points=21"])
+@TINY_GROUP
+def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path, tiny_run):
+    export = tiny_run[0] / "export"
+    # the operating-point schedule's check (its rows are not asserted here; tests/test_schedule.py
+    # holds it) cut to one direct trim between its nodes, as below
+    one_trim = ["schedule.speeds_mps=[26.25]", "schedule.climbs_mps=[0.0]"]
+    cfg = compose_verify([f"checkpoints={export}", "grid_points=21", *one_trim])
     report = verify(cfg, run_dir=tmp_path / "verify")
     assert not report["passed"] and report["derivatives_ok"]
     rows = json.loads((tmp_path / "verify" / "verify.json").read_text())["coefficients"]
@@ -110,12 +130,14 @@ def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path):
     # the script exits non-zero when a network misses the target
     out = run_script(
         "verify_surrogates",
-        f"checkpoints={tmp_path / 'export'}",
+        f"checkpoints={export}",
         "grid_points=21",
+        *one_trim,
         f"hydra.run.dir={tmp_path / 'verify_script'}",
     )
     assert out.returncode == 1, out.stderr[-2000:]
     assert "FAILED" in out.stdout and (tmp_path / "verify_script" / "verify.json").is_file()
+    assert not (tiny_run[0] / "verify").exists()  # the shared run's folder is left as it was
 
 
 @pytest.mark.slow
