@@ -501,8 +501,7 @@ def _derivative_entries(table: ScheduleTable):
 def _direction(c, s):
     """(cos, sin) of beta_h, with (1, 0) where the horizontal flow is ~0 (`aero.flow` gives
     (0, 0) there): hover without a flow direction keeps the body-axis terms."""
-    none = c * c + s * s < 0.5
-    return torch.where(none, torch.ones_like(c), c), torch.where(none, torch.zeros_like(s), s)
+    return c + (c * c + s * s < 0.5).to(c.dtype), s  # (1, 0) at zero flow; no torch.where
 
 
 def wind_frame_inputs(x: torch.Tensor, c, s) -> torch.Tensor:
