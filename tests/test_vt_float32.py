@@ -73,7 +73,7 @@ def test_batched_wind_moves_far_below_the_bars(model, logs):
     f32 = _vt(model, solver="sequential", batch_network_dtype="float32").estimate_batch(b)
     diff = max(float(np.abs(a.wind - c.wind).max()) for a, c in zip(f64, f32, strict=True))
     # measured 1.3e-6 m/s on these 0.5 s flights (the five cases and the envelope flights,
-    # full length: docs/profile.md, "Batched VT"); the smallest paper bar is 0.04 m/s
+    # full length: <= 1.4e-5, docs/vt_float32_accuracy.json); the smallest bar is 0.04 m/s
     assert 0 < diff < 1e-4
     assert f32[0].config["batch_network_dtype"] == "float32"
 
