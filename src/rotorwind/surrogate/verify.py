@@ -74,8 +74,9 @@ def coefficient_errors(names, y_nn, y, target_pct, zero_tol, near=None):
 
 
 def format_table(rows) -> str:
+    w = max([12, *(len(r["name"]) + 1 for r in rows)])  # the schedule's names are longer
     head = (
-        f"{'coefficient':<12}{'max |error|':>14}{'max |value|':>14}{'error %':>11}"
+        f"{'coefficient':<{w}}{'max |error|':>14}{'max |value|':>14}{'error %':>11}"
         f"{'near-op %':>11}  pass"
     )
     lines = [head, "-" * len(head)]
@@ -84,7 +85,7 @@ def format_table(rows) -> str:
         near_s = f"{near:>11.4f}" if near is not None else f"{'-':>11}"
         note = " (zero by symmetry: max|NN| == 0)" if r["zero_by_symmetry"] else ""
         lines.append(
-            f"{r['name']:<12}{r['max_abs_err']:>14.4e}{r['max_abs_value']:>14.4e}"
+            f"{r['name']:<{w}}{r['max_abs_err']:>14.4e}{r['max_abs_value']:>14.4e}"
             f"{r['max_err_pct']:>11.4f}{near_s}  {'yes' if r['passed'] else 'NO'}{note}"
         )
     return "\n".join(lines)
