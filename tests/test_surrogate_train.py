@@ -142,9 +142,9 @@ def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path, tiny_run):
 
 @pytest.mark.slow
 def test_multirun_sweep_exports_per_job(tmp_path):
-    out = run_script(
-        "train", "-m", *TINY_TRAIN, "seed=0,1", f"hydra.sweep.dir={tmp_path / 'sweep'}", "threads=1"
-    )
+    # the CSV logger: TensorBoard's figures (seconds each) are tested in the end-to-end test
+    sweep = [f"hydra.sweep.dir={tmp_path / 'sweep'}", "threads=1", "logger=csv"]
+    out = run_script("train", "-m", *TINY_TRAIN, "seed=0,1", *sweep)
     assert out.returncode == 0, out.stderr[-3000:]  # a sweep job missing the target only reports
     for job in ("0", "1"):
         load_coefficient_set(tmp_path / "sweep" / job / "export")
