@@ -149,14 +149,16 @@ def _level_state(n: int, speed: float, psi: float) -> np.ndarray:
 
 def test_sideslip_closed_form_and_warning():
     """Flying north at 30 m/s over ground in a 5 m/s east wind: air-relative v = -5 m/s, so
-    beta = asin(-5 / sqrt(925)) = -9.46 deg, beyond the 3 deg limit (flagged, with a message);
-    the same wind from ahead (heading east) has no sideslip."""
+    beta = asin(-5 / sqrt(925)) = -9.46 deg: inside the shipped 30 deg, beyond a 3 deg limit
+    (flagged, with a message); the same wind from ahead (heading east) has no sideslip."""
     t = np.arange(200) * 0.1
     wind = np.tile([0.0, 5.0, 0.0], (200, 1))
     cfg = fc.FitCheckConfig(start_s=0.0, max_sideslip_deg=3.0)
     cross = fc.sideslip(_level_state(200, 30.0, 0.0), wind, t, cfg)
     assert cross["mean_abs_deg"] == pytest.approx(np.degrees(np.arcsin(5 / np.sqrt(925))), 1e-12)
     assert cross["exceeded"] and "9.5 deg" in cross["message"]
+    shipped = fc.sideslip(_level_state(200, 30.0, 0.0), wind, t, fc.FitCheckConfig(start_s=0.0))
+    assert not shipped["exceeded"] and shipped["limit_deg"] == 30.0
     head = fc.sideslip(_level_state(200, 30.0, np.pi / 2), wind, t, cfg)
     assert head["mean_abs_deg"] == pytest.approx(0.0, abs=1e-12) and not head["exceeded"]
     # hover: no airspeed to define beta on, nothing flagged
@@ -166,7 +168,7 @@ def test_sideslip_closed_form_and_warning():
 
 def test_sideslip_limit_config_error():
     good = conf_yaml("fit_check/default.yaml")
-    assert fc.FitCheckConfig.from_config(good).max_sideslip_deg == 3.0
+    assert fc.FitCheckConfig.from_config(good).max_sideslip_deg == 30.0
     with pytest.raises(ConfigError, match="fit_check.max_sideslip_deg"):
         fc.FitCheckConfig.from_config({**good, "max_sideslip_deg": -1.0})
 

@@ -63,7 +63,7 @@ class FitCheckConfig:
         0.01,
         0.01,
     )  # accel, velocity [m/s^2], rate [rad/s^2]
-    max_sideslip_deg: float = 3.0  # deg, mean |beta| beyond which the schedule is extrapolated
+    max_sideslip_deg: float = 30.0  # deg, mean |beta| beyond the schedule's tested range
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "fit_check.") -> FitCheckConfig:
@@ -282,11 +282,10 @@ def sideslip(state, wind, t, cfg: FitCheckConfig, min_airspeed: float = 5.0) -> 
     """Mean |sideslip| [deg] of the air-relative velocity at the estimated wind (t >= start_s,
     airspeed >= min_airspeed [m/s], where beta means something), against cfg.max_sideslip_deg.
 
-    The operating-point schedule has airspeed and alpha as its axes, not beta: in a 5 m/s
-    crosswind at 30 m/s (beta ~9.5 deg, conf/envelope.yaml crosswind_5) the estimators that read
-    the moment equations (EKF, the smoother's state stage) carry a v_g bias of ~0.067 m/s with
-    noise-free sensors, ~0.007 m/s per degree; the bias alarm does not see it.  So a log flown
-    with a large mean sideslip is flagged instead of returned as a confident wind."""
+    The operating-point schedule turns the rotor's cyclic and rate terms into the wind frame
+    by beta (exact: the rotor is axisymmetric, `surrogate.schedule`); that is tested against
+    direct sideslip trims up to 30 deg (tests/test_schedule_sideslip.py).  A log flown with a
+    larger mean sideslip is flagged: beyond what was checked, not a confident wind."""
     x, w = np.asarray(state, float), np.asarray(wind, float)
     trig = [f(x[:, i]) for i in (3, 4, 5) for f in (np.cos, np.sin)]  # attitude_trig's order
     R = rotation_body_to_ned(trig)
@@ -301,16 +300,16 @@ def sideslip(state, wind, t, cfg: FitCheckConfig, min_airspeed: float = 5.0) -> 
     out["exceeded"] = mean_abs > cfg.max_sideslip_deg
     if out["exceeded"]:
         out["message"] = (
-            f"mean |sideslip| {mean_abs:.1f} deg is beyond the {cfg.max_sideslip_deg:.1f} deg the "
-            "estimator's operating-point schedule models (airspeed and alpha only): expect a "
-            "v_g bias of ~0.007 m/s per degree from the moment-equation estimators (EKF, smoother)"
+            f"mean |sideslip| {mean_abs:.1f} deg is beyond the {cfg.max_sideslip_deg:.1f} deg up "
+            "to which the estimator's operating-point schedule was checked against direct "
+            "sideslip trims: the moment-equation estimators (EKF, smoother) are unverified there"
         )
     return out
 
 
 def model_fit(estimator, log, est, sensors, block=None) -> dict | None:
     """The `model_fit` block of estimate.json, with one warning line when the alarm fires and
-    one when the flight's sideslip is beyond the schedule (None when the check is disabled)."""
+    one when the flight's sideslip is beyond the schedule's checked range (None when disabled)."""
     cfg = fit_config(block)
     if not cfg.enabled:
         return None
