@@ -6,10 +6,10 @@ defaults:
 
 cases: [case3, case4]
 estimators: [vt, ekf]
-variants:                 # the paper's setting (a claim about the paper's estimators)
+variants:                 # the paper's setting (a claim about the paper's estimators): the paper's EKF, steady gain from t = 0 (no start-up, whose own tolerances follow the refresh threshold)
   - name: paper
     sensors: {}
-    estimator_overrides: {vt: {use_true_state: true}, ekf: {initial_state: truth}}
+    estimator_overrides: {vt: {use_true_state: true}, ekf: {initial_state: truth, initial_wind_sigma_mps: 0.0}}
 
 hydra:
   callbacks:
