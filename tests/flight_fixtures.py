@@ -38,3 +38,14 @@ def short_flight(
         "case": case,
     }
     return fly(Setup.from_config(cfg), progress=False).log
+
+
+CASE3_WIND = {  # the case-3 wind: (1, 1, -1) m/s with Dryden turbulence sigma 0.2 m/s, L 100 m
+    "mean_mps": [1.0, 1.0, -1.0],
+    "turbulence": {"sigma_mps": [0.2, 0.2, 0.2], "scale_m": [100.0, 100.0, 100.0]},
+}
+
+
+def turbulent_flight(duration: float, seed: int):
+    """A noisy level 30 m/s flight in the case-3 wind (paper sensors)."""
+    return short_flight(duration, CASE3_WIND, noise=True, seed=seed)

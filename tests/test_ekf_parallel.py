@@ -11,7 +11,7 @@ import copy
 import numpy as np
 import pytest
 import torch
-from flight_fixtures import conf_yaml, short_flight
+from flight_fixtures import conf_yaml, turbulent_flight
 
 from rotorwind.errors import ConfigError
 from rotorwind.estimation.base import stack_logs
@@ -26,11 +26,7 @@ TOL_MPS = 1e-9
 
 def _flight(duration, seed):
     """A noisy flight in a turbulent 3-D wind (paper sensors)."""
-    wind = {
-        "mean_mps": [1.0, 1.0, -1.0],
-        "turbulence": {"sigma_mps": [0.2, 0.2, 0.2], "scale_m": [100.0, 100.0, 100.0]},
-    }
-    return short_flight(duration, wind, noise=True, seed=seed)
+    return turbulent_flight(duration, seed)
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from flight_fixtures import short_flight
+from flight_fixtures import turbulent_flight
 from scipy.integrate import solve_ivp
 
 from rotorwind.errors import ConfigError
@@ -86,11 +86,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def noisy():
-    wind = {
-        "mean_mps": [1.0, 1.0, -1.0],
-        "turbulence": {"sigma_mps": [0.2, 0.2, 0.2], "scale_m": [100.0, 100.0, 100.0]},
-    }
-    return short_flight(2.5, wind, noise=True, seed=7)
+    return turbulent_flight(2.5, seed=7)
 
 
 def test_both_solvers_agree_through_the_startup(model, noisy):

@@ -111,8 +111,10 @@ class VTConfig:
             window=int(config.number(cfg, "window_samples", prefix, lo=1)),
             tol=config.positive(cfg, "tol_mps", prefix),
             use_true_state=bool(config.get(cfg, "use_true_state", prefix)),
-            missing_true_state=_missing_true_state(cfg, prefix),
-            batch_network_dtype=_batch_network_dtype(cfg, prefix),
+            # what the VT does on a log without the true state it is set to read
+            missing_true_state=_choice(cfg, "missing_true_state", MISSING_TRUE_STATE, prefix),
+            # the networks' float type in the sequential (batched) solver
+            batch_network_dtype=_choice(cfg, "batch_network_dtype", BATCH_NETWORK_DTYPES, prefix),
         )
 
     def recursion(self, dt: float) -> tuple[float, float]:
@@ -124,23 +126,11 @@ class VTConfig:
         return 0.0, self.algebraic_gain
 
 
-def _missing_true_state(cfg: dict, prefix: str) -> str:
-    """What the VT does on a log without the true state it is set to read."""
-    value = str(cfg.get("missing_true_state", VTConfig.missing_true_state))
-    if value not in MISSING_TRUE_STATE:
-        raise ConfigError(
-            prefix + "missing_true_state", f"unknown {value!r}; one of {MISSING_TRUE_STATE}"
-        )
-    return value
-
-
-def _batch_network_dtype(cfg: dict, prefix: str) -> str:
-    """The networks' float type in the sequential (batched) solver."""
-    value = str(cfg.get("batch_network_dtype", VTConfig.batch_network_dtype))
-    if value not in BATCH_NETWORK_DTYPES:
-        raise ConfigError(
-            prefix + "batch_network_dtype", f"unknown {value!r}; one of {BATCH_NETWORK_DTYPES}"
-        )
+def _choice(cfg: dict, key: str, allowed, prefix: str) -> str:
+    """cfg[key] (the VTConfig default when absent), one of `allowed`, else a ConfigError."""
+    value = str(cfg.get(key, getattr(VTConfig, key)))
+    if value not in allowed:
+        raise ConfigError(prefix + key, f"unknown {value!r}; one of {allowed}")
     return value
 
 
