@@ -48,14 +48,14 @@ class Startup:
 
 
 def _rde(Aa, G, Q, P0, times):
-    """P (len(times), E, 15, 15) of the Riccati differential equation from P0 (E, 15, 15) at
-    P0's time times[0], for E flights at once (scipy's LSODA: stiff at the start, 2 P G ~ 2 / dt
-    and more where the wind is well observed, and smooth after)."""
-    E = len(P0)
+    """P (len(times), 15, 15) of the Riccati differential equation from P0 (15, 15) at P0's
+    time times[0] (scipy's LSODA: stiff at the start, 2 P G ~ 2 / dt and more where the wind is
+    well observed, and smooth after).  One flight per call: stacked flights would make
+    LSODA's finite-difference Jacobian grow as the square of their number."""
 
     def rhs(_, p):
-        P = p.reshape(E, 15, 15)
-        return (Aa @ P + P @ Aa.swapaxes(-1, -2) - P @ G @ P + Q).ravel()
+        P = p.reshape(15, 15)
+        return (Aa @ P + P @ Aa.T - P @ G @ P + Q).ravel()
 
     span = (float(times[0]), float(times[-1]))
     sol = solve_ivp(rhs, span, P0.ravel(), t_eval=times, method="LSODA", rtol=RTOL, atol=ATOL)
@@ -63,7 +63,7 @@ def _rde(Aa, G, Q, P0, times):
         raise RotorwindError(
             f"EKF start-up: the Riccati differential equation failed ({sol.message})"
         )
-    P = np.moveaxis(sol.y, -1, 0).reshape(len(times), E, 15, 15)
+    P = sol.y.T.reshape(len(times), 15, 15)
     return (P + P.swapaxes(-1, -2)) / 2
 
 
@@ -74,32 +74,30 @@ CHUNK = 100  # samples per ODE call: the start-up is checked sample by sample
 def startup_schedule(Aa, Q, P_inf, P0, C, R, dt, n_samples, threshold):
     """Start-ups of E flights: Aa, Q, P_inf, P0 (E, 15, 15) of each flight's initial design;
     C (12, 15), R (12, 12); the log's dt [s] and length.  Returns a list of `Startup`."""
-    E = len(Aa)
     Rinv = np.linalg.inv(R)
-    G = C.T @ Rinv @ C
-    gain_of = C.T @ Rinv  # K = P C^T R^-1
-    sd_inf = np.sqrt(np.diagonal(P_inf, axis1=1, axis2=2)[:, 12:])
-    out = [Startup([0], [(P0[e] @ gain_of, P0[e].copy())], 0, P_inf[e]) for e in range(E)]
-    sd_last = np.sqrt(np.diagonal(P0, axis1=1, axis2=2)[:, 12:])
-    rows, P, n0 = np.arange(E), P0.copy(), 0
-    while rows.size and n0 < n_samples - 1:
+    G, gain_of = C.T @ Rinv @ C, C.T @ Rinv  # K = P C^T R^-1
+    return [
+        _startup(Aa[e], Q[e], P_inf[e], P0[e], G, gain_of, dt, n_samples, threshold)
+        for e in range(len(Aa))
+    ]
+
+
+def _startup(Aa, Q, P_inf, P0, G, gain_of, dt, n_samples, threshold) -> Startup:
+    """One flight's `Startup` (see `startup_schedule`)."""
+    sd_inf = np.sqrt(np.diag(P_inf)[12:])
+    out = Startup([0], [(P0 @ gain_of, P0.copy())], n_samples, P_inf)
+    sd_last, P, n0 = np.sqrt(np.diag(P0)[12:]), P0, 0
+    while n0 < n_samples - 1:
         n1 = min(n0 + CHUNK, n_samples - 1)
-        Ps = _rde(Aa[rows], G, Q[rows], P[rows], dt * np.arange(n0, n1 + 1))
-        sd = np.sqrt(np.abs(np.diagonal(Ps, axis1=-2, axis2=-1)[..., 12:]))  # (T, E', 3)
-        keep = []
-        for j, e in enumerate(rows):
-            for k in range(1, n1 - n0 + 1):
-                if np.max(np.abs(sd[k, j] / sd_inf[e] - 1.0)) < threshold:
-                    out[e].end = n0 + k
-                    break
-                if np.max(np.abs(sd[k, j] / sd_last[e] - 1.0)) > threshold:
-                    out[e].nodes.append(n0 + k)
-                    out[e].gains.append((Ps[k, j] @ gain_of, Ps[k, j].copy()))
-                    sd_last[e] = sd[k, j]
-            else:
-                keep.append(j)
-        P[rows] = Ps[-1]
-        rows, n0 = rows[keep], n1
-    for e in rows:  # a flight shorter than its start-up: no steady refresh
-        out[e].end = n_samples
-    return out
+        Ps = _rde(Aa, G, Q, P, dt * np.arange(n0, n1 + 1))
+        sd = np.sqrt(np.abs(np.diagonal(Ps, axis1=-2, axis2=-1)[:, 12:]))  # (T, 3)
+        for k in range(1, n1 - n0 + 1):
+            if np.max(np.abs(sd[k] / sd_inf - 1.0)) < threshold:
+                out.end = n0 + k  # the first steady refresh
+                return out
+            if np.max(np.abs(sd[k] / sd_last - 1.0)) > threshold:
+                out.nodes.append(n0 + k)
+                out.gains.append((Ps[k] @ gain_of, Ps[k].copy()))
+                sd_last = sd[k]
+        P, n0 = Ps[-1], n1
+    return out  # a flight shorter than its start-up: end = n_samples, no steady refresh
