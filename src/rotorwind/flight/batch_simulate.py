@@ -128,12 +128,13 @@ def _rhs(model: VehicleModel):
     """f(x (12, B), u (4, B), w (3, B)) -> (x_dot (12, B), accel (3, B), aux (6, B)); with
     full=False x_dot alone."""
     if type(model) is VehicleModel and type(model.loads) is AnalyticLoads:
-        kernel = AnalyticRHS(model.params, arrays=True).evaluate
+        # one kernel per chunk: its inflow solve starts from the chunk's last roots
+        kernel = AnalyticRHS(model.params, arrays=True, warm_start=True).evaluate
 
         def analytic(x, u, w, full=True):
-            xdot, acc, aux = kernel(x, u, w)
             if not full:  # an RK4 stage needs x_dot only
-                return np.stack(xdot)
+                return np.stack(kernel(x, u, w, False))
+            xdot, acc, aux = kernel(x, u, w)
             return np.stack(xdot), np.stack(acc), np.stack(aux)
 
         return analytic
@@ -204,12 +205,11 @@ def batch_simulate(
     x0 = np.asarray(x0, dtype=float)
     if wh.shape[0] != x0.shape[0] or len(sases) != x0.shape[0]:
         raise ConfigError("batch", "wind, initial states and controllers must have B rows each")
-    f = _rhs(model)
     parts, refreshes = [], []
     for lo in range(0, x0.shape[0], max(1, int(chunk))):
         sl = slice(lo, lo + max(1, int(chunk)))
         cols, ctl = _chunk(
-            f,
+            _rhs(model),
             sases[sl],
             np.ascontiguousarray(wh[sl].transpose(1, 2, 0)),
             np.ascontiguousarray(ends[sl].transpose(1, 2, 0)),

@@ -105,14 +105,17 @@ def _check_airspeed(t, x, airspeed, cfg: SimConfig):
 
 
 def right_hand_side(model: VehicleModel):
-    """f(x, u, w) -> (x_dot, specific force, aux in AUX_NAMES order) on floats: the flattened
-    kernel for the analytic vehicle (same values to round-off, ~2x cheaper), else the model's
-    own evaluate."""
+    """f(x, u, w, full=True) -> (x_dot, specific force, aux in AUX_NAMES order) on floats, x_dot
+    alone with full=False: the flattened kernel for the analytic vehicle (same values to
+    round-off, ~3x cheaper; its inflow solve starts from the last stage's root, so one kernel
+    per flight), else the model's own evaluate."""
     if type(model) is VehicleModel and type(model.loads) is AnalyticLoads:
-        return AnalyticRHS(model.params).evaluate
+        return AnalyticRHS(model.params, warm_start=True).evaluate
 
-    def generic(x, u, w):
+    def generic(x, u, w, full=True):
         xdot, acc, aux = model.evaluate(tuple(x), u, w)
+        if not full:
+            return xdot
         return xdot, acc, tuple(aux[a] for a in AUX_NAMES)
 
     return generic
@@ -189,12 +192,12 @@ def simulate(
         wm = wind[2 * n + 1]
         at(t + h2)
         x2 = [a + h2 * b for a, b in zip(x, k1)]  # noqa: B905 (12 and 12, hot loop)
-        k2 = f(x2, law(x2), local(wm, x2))[0]
+        k2 = f(x2, law(x2), local(wm, x2), False)
         x3 = [a + h2 * b for a, b in zip(x, k2)]  # noqa: B905
-        k3 = f(x3, law(x3), local(wm, x3))[0]
+        k3 = f(x3, law(x3), local(wm, x3), False)
         at(t + dt)
         x4 = [a + dt * b for a, b in zip(x, k3)]  # noqa: B905
-        k4 = f(x4, law(x4), local(ends[n], x4))[0]
+        k4 = f(x4, law(x4), local(ends[n], x4), False)
         x = [
             a + h6 * (b1 + 2 * b2 + 2 * b3 + b4)
             for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)  # noqa: B905

@@ -64,62 +64,99 @@ class _RotorConstants:
 
 
 class AnalyticRHS:
-    """x_dot, specific force and aux of the analytic vehicle, on floats or (B,) arrays."""
+    """x_dot, specific force and aux of the analytic vehicle, on floats or (B,) arrays.
 
-    def __init__(self, params: VehicleParams, arrays: bool = False):
+    warm_start: each inflow solve starts from the previous call's root wherever the root is
+    unique (see `_unique`), which saves two of the six Newton steps between RK4 stages; for one
+    integrated flight (a kernel per flight or per chunk of flights, calls in time order)."""
+
+    def __init__(self, params: VehicleParams, arrays: bool = False, warm_start: bool = False):
         self.params, self.arrays = params, arrays
         self.xp = _Arrays if arrays else _Floats
+        self.warm_start, self.last_li = warm_start, None
         P, rp = params, params.rotor
         k, sp = rp.blade_constants, P.shroud
         vt = rp.tip_speed
         self.vt, self.omega = vt, rp.omega
         self.floor, self.iterations = rp.vrs_min_inflow, rp.newton_iterations
         self.k = _RotorConstants(k, rp.twist)
-        self.hub_sum = (rp.hub_z_upper + rp.hub_z_lower) / 2
-        self.hub_diff = (rp.hub_z_upper - rp.hub_z_lower) / 2
-        self.fscale = P.rho * rp.disc_area * vt * vt
-        self.mscale = self.fscale * rp.radius
+        fs = P.rho * rp.disc_area * vt * vt  # rotor force scale [N]
+        ms = fs * rp.radius  # rotor moment scale [N m]
+        hs = (rp.hub_z_upper + rp.hub_z_lower) / 2  # hub offsets: r x F of each rotor
+        hd = (rp.hub_z_upper - rp.hub_z_lower) / 2
+        m, (Ix, Iy, Iz) = P.mass, P.inertia
         S, D = P.area, P.diameter
-        self.ram = -2 * sp.k_chi * (rp.disc_area / S)
-        self.fx_S, self.fz_S, self.hm_D, self.K_M = sp.f_x / S, sp.f_z / S, sp.h_m / D, sp.K_M
-        self.rate = (sp.Cl_p * D / 2, sp.Cm_q * D / 2, sp.Cn_r * D / 2)
-        self.qS, self.D = 0.5 * P.rho * S, D
-        self.m, self.inertia = P.mass, P.inertia
+        qS, qSD = 0.5 * P.rho * S, 0.5 * P.rho * S * D
+        ram = -2 * sp.k_chi * (rp.disc_area / S)
+        rl, rm, rn = sp.Cl_p * D / 2, sp.Cm_q * D / 2, sp.Cn_r * D / 2
+        self.f_m = fs / m  # rotor force coefficient -> specific force [m/s^2]
+        # shroud (see evaluate): x, y force per unit mass and body airspeed, z force, pitch moment
+        self.sx_t, self.sx_V, self.sz = ram * qS / m, sp.f_x / S * qS / m, -sp.f_z / S * qS / m
+        self.cm_w, self.cm_t = sp.K_M, sp.h_m / D * ram
+        # moments per unit inertia: rotors (sL, sY, dY / sM, sH, dH / dQ), gyroscopic, shroud
+        self.lm = ((ms / Ix, fs * hs / Ix, fs * hd / Ix), (ms / Iy, fs * hs / Iy, fs * hd / Iy))
+        self.nq = ms / Iz
+        self.gyro = ((Iy - Iz) / Ix, (Iz - Ix) / Iy, (Ix - Iy) / Iz)
+        self.damp = (rl * qSD / Ix, rm * qSD / Iy, rn * qSD / Iz)
+        self.cm_l, self.cm_m = qSD / Ix, qSD / Iy
+        self.pscale = ms * rp.omega  # torque coefficient -> shaft power [W]
 
     # ------------------------------------------------------------------ inflow
 
+    @staticmethod
+    def _unique(mu2, muz):
+        """True where the momentum equation has one root: F' = 2 (mu^2 + lam^2 + li lam) / d
+        + c1 >= 2 (mu^2 - muz^2 / 8) / d + c1 > 0 (and 2 floor + c1 on the floor), so F rises
+        monotonically when 8 mu^2 >= muz^2 and any start finds the same root."""
+        return 8 * mu2 >= muz * muz
+
     def _inflow(self, c0, c1, mu2, muz):
-        """solve_inflow (rotor.py) on floats: Newton from the same start, stopped at
-        round-off, the bisection fallback where Newton did not converge."""
+        """solve_inflow (rotor.py) on floats: Newton from the same start (or the last root,
+        see warm_start), stopped at round-off, the bisection fallback where Newton did not
+        converge."""
+        floor = self.floor
+        li = self.last_li
+        if li is None or not self._unique(mu2, muz):
+            li = (abs(c0) / 2 + 1e-6) ** 0.5 * (1.0 if c0 >= 0 else -1.0) + max(muz, 0.0)
+        for _ in range(self.iterations + 1):
+            lam = li - muz
+            d = math.sqrt(mu2 + lam * lam)
+            if d > floor:  # F = li s - c0 with s = 2 d + c1, F' = s + 2 li lam / d
+                s = 2 * d + c1
+                new = li - (li * s - c0) / (s + 2 * li * lam / d)
+            else:  # on the floor: F is linear in li
+                new = c0 / (2 * floor + c1)
+            if abs(new - li) <= 1e-15:
+                li = new
+                break
+            li = new
+        else:
+            li = self._bisect_float(li, c0, c1, mu2, muz)
+        if self.warm_start:
+            self.last_li = li
+        return li
+
+    def _bisect_float(self, li, c0, c1, mu2, muz):
+        """Where Newton cycled across the floor's kink: bisection on [0, h], then one step."""
         floor = self.floor
 
         def residual(li):
             lam = li - muz
-            d = max(math.sqrt(mu2 + lam * lam), floor)
-            return 2 * li * d + c1 * li - c0
+            return 2 * li * max(math.sqrt(mu2 + lam * lam), floor) + c1 * li - c0
 
-        def step(li):
-            lam = li - muz
-            d_raw = math.sqrt(mu2 + lam * lam)
-            d = d_raw if d_raw > floor else floor
-            F = 2 * li * d + c1 * li - c0
-            slope = 2 * d + (2 * li * lam / d if d_raw > floor else 0.0) + c1
-            return li - F / slope
-
-        li = (abs(c0) / 2 + 1e-6) ** 0.5 * (1.0 if c0 >= 0 else -1.0) + max(muz, 0.0)
-        for _ in range(self.iterations + 1):
-            new = step(li)
-            if abs(new - li) <= 1e-15:
-                return new
-            li = new
-        if abs(residual(li)) > _INFLOW_TOL * (1 + abs(c0)):
-            h = c0 / (2 * floor + c1)
-            lo, hi = min(0.0, h), max(0.0, h)
-            for _ in range(80):
-                mid = (lo + hi) / 2
-                lo, hi = (mid, hi) if residual(mid) < 0 else (lo, mid)
-            li = step((lo + hi) / 2)
-        return li
+        if abs(residual(li)) <= _INFLOW_TOL * (1 + abs(c0)):
+            return li
+        h = c0 / (2 * floor + c1)
+        lo, hi = min(0.0, h), max(0.0, h)
+        for _ in range(80):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if residual(mid) < 0 else (lo, mid)
+        li, lam = (lo + hi) / 2, (lo + hi) / 2 - muz
+        d = math.sqrt(mu2 + lam * lam)
+        if d > floor:
+            s = 2 * d + c1
+            return li - (li * s - c0) / (s + 2 * li * lam / d)
+        return c0 / (2 * floor + c1)
 
     def _inflow_arrays(self, c0, c1, mu2, muz):
         """The same on (B,) arrays: Newton steps until every flight's step is at round-off (at
@@ -127,40 +164,70 @@ class AnalyticRHS:
         the residual is still large."""
         floor = self.floor
 
-        def residual(li):
+        def step_free(li):  # no flight on the floor (d >= mu > floor)
             lam = li - muz
-            return 2 * li * np.maximum(np.sqrt(mu2 + lam * lam), floor) + c1 * li - c0
+            d = np.sqrt(mu2 + lam * lam)
+            s = 2 * d + c1
+            return li - (li * s - c0) / (s + 2 * li * lam / d)
 
-        def step(li):
+        def step_floor(li):
             lam = li - muz
             d_raw = np.sqrt(mu2 + lam * lam)
             active = d_raw > floor
-            d = np.where(active, d_raw, floor)
-            F = 2 * li * d + c1 * li - c0
-            return li - F / (2 * d + np.where(active, 2 * li * lam / d, 0.0) + c1)
+            d = np.maximum(d_raw, floor)
+            s = 2 * d + c1
+            return li - (li * s - c0) / (s + np.where(active, 2 * li * lam / d, 0.0))
 
-        li = np.sqrt(np.abs(c0) / 2 + 1e-6) * np.where(c0 >= 0, 1.0, -1.0) + np.maximum(muz, 0.0)
+        li = self._start_arrays(c0, mu2, muz)
+        step = step_free if mu2.min() > floor * floor else step_floor
+        done = False
         for _ in range(self.iterations + 1):
             new = step(li)
             done = np.abs(new - li).max() <= 1e-15  # every flight at round-off, as the floats stop
             li = new
             if done:
                 break
-        bad = np.abs(residual(li)) > _INFLOW_TOL * (1 + np.abs(c0))
-        if bad.any():
-            h = c0 / (2 * floor + c1)
-            lo, hi = np.minimum(h, 0.0), np.maximum(h, 0.0)
-            for _ in range(80):
-                mid = (lo + hi) / 2
-                neg = residual(mid) < 0
-                lo, hi = np.where(neg, mid, lo), np.where(neg, hi, mid)
-            li = np.where(bad, step((lo + hi) / 2), li)
+        if not done:
+            li = self._bisect_arrays(li, step_floor, c0, c1, mu2, muz)
+        if self.warm_start:
+            self.last_li = li
         return li
+
+    def _start_arrays(self, c0, mu2, muz):
+        """The Newton start per flight: the last root where it is unique, else solve_inflow's."""
+        warm = self.last_li
+        if warm is not None and warm.shape == c0.shape:
+            unique = self._unique(mu2, muz)
+            if unique.all():
+                return warm
+        cold = np.sqrt(np.abs(c0) / 2 + 1e-6) * np.where(c0 >= 0, 1.0, -1.0) + np.maximum(muz, 0.0)
+        if warm is None or warm.shape != c0.shape:
+            return cold
+        return np.where(unique, warm, cold)
+
+    def _bisect_arrays(self, li, step, c0, c1, mu2, muz):
+        floor = self.floor
+
+        def residual(li):
+            lam = li - muz
+            return 2 * li * np.maximum(np.sqrt(mu2 + lam * lam), floor) + c1 * li - c0
+
+        bad = np.abs(residual(li)) > _INFLOW_TOL * (1 + np.abs(c0))
+        if not bad.any():
+            return li
+        h = c0 / (2 * floor + c1)
+        lo, hi = np.minimum(h, 0.0), np.maximum(h, 0.0)
+        for _ in range(80):
+            mid = (lo + hi) / 2
+            neg = residual(mid) < 0
+            lo, hi = np.where(neg, mid, lo), np.where(neg, hi, mid)
+        return np.where(bad, step((lo + hi) / 2), li)
 
     # ------------------------------------------------------------------ loads
 
-    def _rotors(self, ur, vr, wr, p, q, dA, dB, dC, dP):
-        """coaxial_loads (rotor.py): (X, Y, Z, L, M, N), v_R [m/s], power [W].
+    def _rotors(self, ur, vr, wr, p, q, dA, dB, dC, dP, full=True):
+        """coaxial_loads (rotor.py) as coefficients: (sT, sH, sY, sL, sM, dH, dY, dQ, lambda_i,
+        sQ or None without `full`); evaluate scales them to loads.
 
         Only sums and differences of the two rotors' blade_coefficients enter the loads, and
         with th0 = dC +- dP, th1c = -dB, th1s = -+dA, s = +-1 they are short polynomials
@@ -205,35 +272,25 @@ class AnalyticRHS:
             - k.AB3_2 * muy * dP
             + k.AB4 * (dB - qb)
         )
-        sQ = (
-            k.B2sd2 * mu2
-            - k.AB3 * dP * g
-            - k.AB2_2 * lam * lam
-            + lam * (k.AB3_2 * dC + k.AB4_tw2)
-            + k.AB4 * (pb * (dA - pb) + qb * (dB - qb))
-            + k.B4sd2_2
-        )
         dH = lam * (k.AB1 * mux * dP + k.AB2_2 * pb - k.AB2 * dA) - pb * e3
         dY = qb * e3 - lam * (k.AB1 * muy * dP + k.AB2_2 * qb - k.AB2 * dB)
         dQ = k.AB3_2 * lam * dP - k.AB2 * lam * (mux * dA + muy * dB) - e3 * g
-        fs, ms = self.fscale, self.mscale
-        hs, hd = self.hub_sum, self.hub_diff  # (hu + hl) / 2, (hu - hl) / 2
-        return (
-            (
-                -sH * fs,
-                sY * fs,
-                -sT * fs,
-                sL * ms - fs * (hs * sY + hd * dY),  # hub offsets: r x F of each rotor
-                sM * ms - fs * (hs * sH + hd * dH),
-                dQ * ms,  # the rotors' reactions yaw by +s Q each
-            ),
-            li * vt,
-            sQ * ms * self.omega,
-        )
+        sQ = None
+        if full:  # the torque sum: shaft power only, logged, never integrated
+            sQ = (
+                k.B2sd2 * mu2
+                - k.AB3 * dP * g
+                - k.AB2_2 * lam * lam
+                + lam * (k.AB3_2 * dC + k.AB4_tw2)
+                + k.AB4 * (pb * (dA - pb) + qb * (dB - qb))
+                + k.B4sd2_2
+            )
+        return sT, sH, sY, sL, sM, dH, dY, dQ, li, sQ
 
-    def evaluate(self, x, u, w):
+    def evaluate(self, x, u, w, full=True):
         """(x_dot (12), specific force (3) [m/s^2], aux (AUX_NAMES)) for state x (12), controls
-        u (4) [rad], NED wind w (3) [m/s], as sequences of floats or of (B,) arrays."""
+        u (4) [rad], NED wind w (3) [m/s], as sequences of floats or of (B,) arrays; x_dot
+        alone with full=False (an RK4 stage)."""
         xp = self.xp
         uu, vv, ww, phi, th, psi, p, q, r = x[:9]
         cf, sf, ct, st, cp, sp = (
@@ -244,56 +301,53 @@ class AnalyticRHS:
             xp.cos(psi),
             xp.sin(psi),
         )
-        R00, R01, R02 = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-        R10, R11, R12 = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-        R20, R21, R22 = -st, sf * ct, cf * ct
+        sfst, cfst, sfct, cfct = sf * st, cf * st, sf * ct, cf * ct
+        # body airspeed v - R^T w: the wind turned by psi into the heading frame, then by th, phi
         ug, vg, wg = w
-        ur = uu - (R00 * ug + R10 * vg + R20 * wg)
-        vr = vv - (R01 * ug + R11 * vg + R21 * wg)
-        wr = ww - (R02 * ug + R12 * vg + R22 * wg)
-        (X, Y, Z, L, M, N), v_R, power = self._rotors(ur, vr, wr, p, q, *u)
-        # flow (aero.py) and the shroud (shroud.py)
-        vh = xp.sqrt(ur * ur + vr * vr + _EPS * _EPS)
-        V = xp.sqrt(vh * vh + wr * wr)
-        alpha = xp.atan2(wr, vh)
-        cb, sb = ur / vh, vr / vh
+        a, b = cp * ug + sp * vg, cp * vg - sp * ug
+        ur = uu - (ct * a - st * wg)
+        vr = vv - (sfst * a + cf * b + sfct * wg)
+        wr = ww - (cfst * a - sf * b + cfct * wg)
+        sT, sH, sY, sL, sM, dH, dY, dQ, li, sQ = self._rotors(ur, vr, wr, p, q, *u, full)
+        v_R = li * self.vt
+        # flow (aero.py) and shroud (shroud.py) without the flow angles: with ca = vh / V,
+        # sa = wr / V, k = V / t (t = the through-flow) and vf^2 = vh^2 + t^2, the coefficients
+        # times their dynamic pressure reduce to X = ur (ram t - f_x V) qS / S, Z = -f_z V wr
+        # qS / S, and the pitch moment to (K_M wr - ram h_m t / D) qS D (ur, -vr) in (M, L)
+        vh2 = ur * ur + vr * vr + _EPS * _EPS
+        V = xp.sqrt(vh2 + wr * wr)
         through = xp.maximum(abs(v_R - wr), 1e-3)
-        vf = xp.sqrt(V * V - wr * wr + through * through)
-        k = V / through
-        ca, sa = xp.cos(alpha), xp.sin(alpha)
-        kk = k * k
-        e = 1.0 / (1.0 + kk * ca * ca)
-        ke = kk * e
-        cx_m = self.ram * k * ca * e
-        cx = cx_m - self.fx_S * ke * ca
-        cz = -self.fz_S * ke * sa
-        cm = -cx_m * self.hm_D + self.K_M * ke * sa * ca
-        qs = self.qS * vf * vf
-        qsd = qs * self.D
-        rs = 1.0 / vf
-        rl, rm, rn = self.rate
-        m = self.m
-        ax = (X + cx * cb * qs) / m
-        ay = (Y + cx * sb * qs) / m
-        az = (Z + cz * qs) / m
-        L = L + (rl * p * rs - cm * sb) * qsd
-        M = M + (cm * cb + rm * q * rs) * qsd
-        N = N + rn * r * rs * qsd
-        Ix, Iy, Iz = self.inertia
-        tt = st / ct
+        vf = xp.sqrt(vh2 + through * through)
+        cxy = self.sx_t * through - self.sx_V * V
+        cmr = self.cm_w * wr - self.cm_t * through
+        f_m = self.f_m
+        ax = ur * cxy - f_m * sH
+        ay = vr * cxy + f_m * sY
+        az = self.sz * V * wr - f_m * sT
+        (lL, lY, ldY), (mM, mH, mdH) = self.lm
+        jx, jy, jz = self.gyro
+        dl, dm, dn = self.damp
+        pdot = jx * q * r + lL * sL - lY * sY - ldY * dY + (dl * p * vf - self.cm_l * vr * cmr)
+        qdot = jy * p * r + mM * sM - mH * sH - mdH * dH + (self.cm_m * ur * cmr + dm * q * vf)
+        rdot = jz * p * q + self.nq * dQ + dn * r * vf  # the rotors' reactions yaw by +s Q each
         sq_cr = sf * q + cf * r
+        n1 = ct * uu + sfst * vv + cfst * ww  # R v in the heading frame, then turned by psi
+        e1 = cf * vv - sf * ww
         xdot = (
             ax - G * st - q * ww + r * vv,
-            ay + G * ct * sf - r * uu + p * ww,
-            az + G * ct * cf - p * vv + q * uu,
-            p + sq_cr * tt,
+            ay + G * sfct - r * uu + p * ww,
+            az + G * cfct - p * vv + q * uu,
+            p + sq_cr * (st / ct),
             cf * q - sf * r,
             sq_cr / ct,
-            ((Iy - Iz) * q * r + L) / Ix,
-            ((Iz - Ix) * p * r + M) / Iy,
-            ((Ix - Iy) * p * q + N) / Iz,
-            R00 * uu + R01 * vv + R02 * ww,
-            R10 * uu + R11 * vv + R12 * ww,
-            R20 * uu + R21 * vv + R22 * ww,
+            pdot,
+            qdot,
+            rdot,
+            cp * n1 - sp * e1,
+            sp * n1 + cp * e1,
+            sfct * vv + cfct * ww - st * uu,
         )
-        return xdot, (ax, ay, az), (v_R, k, V / self.vt, alpha, V, power)
+        if not full:
+            return xdot
+        alpha = xp.atan2(wr, xp.sqrt(vh2))
+        return xdot, (ax, ay, az), (v_R, V / through, V / self.vt, alpha, V, sQ * self.pscale)
