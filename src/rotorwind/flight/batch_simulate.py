@@ -77,6 +77,10 @@ class _Controllers:
     def _stack(self):
         self.gain = np.stack([s.gain for s in self.sases], -1)  # (4, 9, B)
         self.x_lin = np.stack([s.x_lin for s in self.sases], -1)  # (9, B)
+        # one Gamma for every flight (copies of one design, before any refresh): a (4, 9)
+        # matrix product, ~5x cheaper than the per-flight einsum
+        same = bool((self.gain == self.gain[..., :1]).all())
+        self.shared = np.ascontiguousarray(self.gain[..., 0]) if same else None
         self._refs()
 
     def _refs(self):
@@ -91,6 +95,8 @@ class _Controllers:
 
     def law(self, x: np.ndarray) -> np.ndarray:
         """u = u_ref - Gamma (x - x_ref) per flight, (4, B)."""
+        if self.shared is not None:
+            return self.u_ref - self.shared @ (x[:N_REG] - self.x_ref)
         return self.u_ref - np.einsum("kib,ib->kb", self.gain, x[:N_REG] - self.x_ref)
 
     def step_start(self, x: np.ndarray) -> np.ndarray:
@@ -109,8 +115,15 @@ class _Controllers:
 
 
 def _check(t: float, x: np.ndarray, V, cfg: SimConfig, first: int):
-    """The single simulator's envelope checks, per flight (first: the chunk's first flight)."""
-    with np.errstate(invalid="ignore"):
+    """The single simulator's envelope checks, per flight (first: the chunk's first flight):
+    the state before the controllers see it (V None), then the airspeed V (B,) of that state."""
+    lo, hi = cfg.airspeed_range
+    with np.errstate(invalid="ignore"):  # a NaN fails every comparison: the per-flight search
+        if V is None:
+            if np.isfinite(x).all() and np.abs(x[3:5]).max() <= cfg.max_attitude:
+                return
+        elif V.min() >= lo and V.max() <= hi:
+            return
         bad = ~np.isfinite(x).all(0)
         bad |= (np.abs(x[3]) > cfg.max_attitude) | (np.abs(x[4]) > cfg.max_attitude)
         if V is not None:
@@ -132,10 +145,10 @@ def _rhs(model: VehicleModel):
         kernel = AnalyticRHS(model.params, arrays=True, warm_start=True).evaluate
 
         def analytic(x, u, w, full=True):
-            if not full:  # an RK4 stage needs x_dot only
-                return np.stack(kernel(x, u, w, False))
+            if not full:  # an RK4 stage needs x_dot only (np.array: 3x cheaper than np.stack)
+                return np.array(kernel(x, u, w, False))
             xdot, acc, aux = kernel(x, u, w)
-            return np.stack(xdot), np.stack(acc), np.stack(aux)
+            return np.array(xdot), np.array(acc), np.array(aux)
 
         return analytic
 
@@ -150,11 +163,32 @@ def _rhs(model: VehicleModel):
     return generic
 
 
+def _axpy(x, h, k, out):
+    """x + h k into out, in place: (12, B) temporaries cost more in allocation than in
+    arithmetic (same values as x + h * k)."""
+    np.multiply(k, h, out=out)
+    out += x
+    return out
+
+
+def _rk4_sum(x, h6, k1, k2, k3, k4, tmp):
+    """x + h6 (k1 + 2 k2 + 2 k3 + k4) with the same operations in the same order, in place
+    (a fresh array: the logged rows keep the step's state)."""
+    s = k2 * 2.0
+    s += k1
+    s += np.multiply(k3, 2.0, out=tmp)
+    s += k4
+    s *= h6
+    s += x
+    return s
+
+
 def _chunk(f, sases, wh, ends, x, n_steps, cfg, first):
     """One chunk's RK4 loop; wh (2 n_steps + 1, 3, B), ends (n_steps, 3, B), x (12, B)."""
     dt, every = cfg.dt, cfg.log_every
     h2, h6 = dt / 2, dt / 6
     ctl = _Controllers(sases)
+    stage = np.empty_like(x)  # the stage states' buffer (each is used before the next is made)
     rows = []
     for n in range(n_steps + 1):
         t = n * dt
@@ -170,14 +204,14 @@ def _chunk(f, sases, wh, ends, x, n_steps, cfg, first):
             break
         wm = wh[2 * n + 1]
         ctl.set_time(t + h2)
-        x2 = x + h2 * k1
-        k2 = f(x2, ctl.law(x2), wm, False)
-        x3 = x + h2 * k2
-        k3 = f(x3, ctl.law(x3), wm, False)
+        xs = _axpy(x, h2, k1, stage)
+        k2 = f(xs, ctl.law(xs), wm, False)
+        xs = _axpy(x, h2, k2, stage)
+        k3 = f(xs, ctl.law(xs), wm, False)
         ctl.set_time(t + dt)
-        x4 = x + dt * k3
-        k4 = f(x4, ctl.law(x4), ends[n], False)
-        x = x + h6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        xs = _axpy(x, dt, k3, stage)
+        k4 = f(xs, ctl.law(xs), ends[n], False)
+        x = _rk4_sum(x, h6, k1, k2, k3, k4, stage)
     # (N, C, B) -> (B, N, C) per logged quantity
     return [np.stack(c).transpose(2, 0, 1) for c in zip(*rows, strict=True)], ctl
 

@@ -245,36 +245,19 @@ class AnalyticRHS:
         solve = self._inflow_arrays if self.arrays else self._inflow
         li = solve(c0 + k.AB2_2 * muz, k.AB2_2, mu2, muz)
         lam = li - muz
-        pdA, pdB, qdA, qdB = pb * dA, pb * dB, qb * dA, qb * dB
-        g = mux * pb + muy * qb
+        pdA, qdB, pq = pb * dA, qb * dB, k.AB2_4 * (pb * dB + qb * dA)
+        le, mdP, ndP = lam * e1, mux * dP, muy * dP
         e3 = k.AB3 * dC + k.AB4_tw
         mxy2 = 2 * mux * muy
         sT = c0 - k.AB2_2 * lam
-        sH = (
-            lam * mux * e1
-            + k.AB2_4 * (3 * mux * pdA + mux * qdB + muy * pdB + muy * qdA)
-            + k.B2sd2_2 * mux
-            - k.AB3 * pb * dP
-        )
-        sY = (
-            k.AB3 * qb * dP
-            - lam * muy * e1
-            - k.AB2_4 * (mux * pdB + mux * qdA + muy * pdA + 3 * muy * qdB)
-            - k.B2sd2_2 * muy
-        )
-        sL = (
-            k.AB2_4 * (3 * mux2 * dA + mxy2 * dB + muy2 * dA)
-            - k.AB3_2 * mux * dP
-            + k.AB4 * (dA - pb)
-        )
-        sM = (
-            k.AB2_4 * (mux2 * dB + mxy2 * dA + 3 * muy2 * dB)
-            - k.AB3_2 * muy * dP
-            + k.AB4 * (dB - qb)
-        )
-        dH = lam * (k.AB1 * mux * dP + k.AB2_2 * pb - k.AB2 * dA) - pb * e3
-        dY = qb * e3 - lam * (k.AB1 * muy * dP + k.AB2_2 * qb - k.AB2 * dB)
-        dQ = k.AB3_2 * lam * dP - k.AB2 * lam * (mux * dA + muy * dB) - e3 * g
+        sH = mux * (le + k.B2sd2_2 + k.AB2_4 * (3 * pdA + qdB)) + muy * pq - k.AB3 * (pb * dP)
+        sY = k.AB3 * (qb * dP) - muy * (le + k.B2sd2_2 + k.AB2_4 * (pdA + 3 * qdB)) - mux * pq
+        sL = k.AB2_4 * ((3 * mux2 + muy2) * dA + mxy2 * dB) - k.AB3_2 * mdP + k.AB4 * (dA - pb)
+        sM = k.AB2_4 * ((mux2 + 3 * muy2) * dB + mxy2 * dA) - k.AB3_2 * ndP + k.AB4 * (dB - qb)
+        dH = lam * (k.AB1 * mdP + k.AB2_2 * pb - k.AB2 * dA) - pb * e3
+        dY = qb * e3 - lam * (k.AB1 * ndP + k.AB2_2 * qb - k.AB2 * dB)
+        g = mux * pb + muy * qb
+        dQ = lam * (k.AB3_2 * dP - k.AB2 * (mux * dA + muy * dB)) - e3 * g
         sQ = None
         if full:  # the torque sum: shaft power only, logged, never integrated
             sQ = (
