@@ -15,6 +15,7 @@ from hydra import compose, initialize_config_dir
 
 from rotorwind.config import to_plain
 from rotorwind.errors import ConfigError, RotorwindError
+from rotorwind.estimation import ekf_model
 from rotorwind.estimation.ekf import EKFConfig, KalmanBucyFilter
 from rotorwind.estimation.ekf_scheduled import (
     GainTable,
@@ -198,7 +199,7 @@ def test_table_nodes_are_the_refreshed_filters_steady_gain(cfg, vehicle):
         x = torch.tensor(lin["state"][i, j])
         u = torch.tensor(lin["controls"][i, j])
         A, H = ref._jacobians(x, u, torch.zeros(3, dtype=torch.float64))
-        K, _ = ref.gain(A, H)
+        K, _ = ref.gain(A, H, float(ekf_model.airspeed(x, torch.zeros(3))))
         np.testing.assert_allclose(table.values["K"][i, j], K, rtol=1e-10, atol=1e-12)
         # the trim node in zero wind looks up its own gain
         s = np.concatenate([lin["state"][i, j], np.zeros(3)])

@@ -3,7 +3,11 @@
 name: ekf
 turbulence_sigma_mps: [0.2, 0.2, 0.2]  # m/s, V = diag(sigma^2) of Eq. (33); paper uses the case's sigma (the evaluation passes it)
 wind_model: random_walk   # random_walk | gauss_markov: process model of the wind states; assumed (not searched by the study, docs/tuning.md)
+control_interpolation: linear  # controls between log samples in the RK4 step: linear (the samples of a control law that runs between them: the simulator's is part of its RHS) | hold (zero-order hold at the log rate, the previous filter); chosen on the tuning set (J realistic 0.4283 hold -> 0.4277 linear, noise-free 0.0879 -> 0.0872; docs/tuning.md)
 wind_process_sigma: 0.0554  # m/s/sqrt(s), sqrt of the wind-state random-walk intensity; tuned on the tuning set, docs/tuning.md (study ekf_realistic, realistic sensors; was 2, chosen on the noise-free case-1 step)
+wind_process_speed_exponent: 0.0  # n of the wind-state intensity q(V) = wind_process_sigma^2 (max(V, V_min) / V_ref)^n at the design airspeed V (estimation/ekf_model.py); 1: frozen turbulence (Taylor), whose along-path increments have intensity 2 sigma^2 V / L; 0: the paper's constant; chosen on the tuning set (J realistic 0.4277 at 0, 0.4299 at 1; noise-free 0.0872 / 0.0871; docs/tuning.md)
+wind_process_ref_speed_mps: 30.0  # m/s, V_ref: the airspeed at which wind_process_sigma holds; the tuning set's median speed (its flights fly 25, 30, 35 m/s), where the study tuned it
+wind_process_min_speed_mps: 10.0  # m/s, V_min: below it q stays at q(V_min) (near hover the wind's own evolution, not advection, sets its rate); assumed (the envelope's slowest level flight)
 gauss_markov_time_s: 10.0 # s, correlation time of the gauss_markov wind model; assumed
 state_process_sigma: [0.001, 0.001, 0.001, 1.0e-4, 1.0e-4, 1.0e-4, 0.00116, 0.00116, 0.00116, 0.01, 0.01, 0.01]  # model-error noise per state [unit/sqrt(s)]; rates (p q r): tuned on the tuning set, docs/tuning.md (study ekf_realistic; was 0.3, chosen on the noise-free case-1 step); velocities, angles, positions assumed (exact kinematics; > 0 keeps the Riccati problem stabilisable)
 refresh_threshold: 0.05   # relative state drift that refreshes A, H, K; paper: 5 %

@@ -16,7 +16,8 @@ K, A, H are refreshed when any state (velocities, angles, rates, wind estimate) 
 0.01 V_f / D for rates) from the last linearisation point, or, where that is larger,
 `refresh_noise_floor` sigmas of the state's sensor (3 by default; 0 is the paper's rule, which
 on noisy rates refreshes every few samples for nothing).  Eq. (35) is integrated with RK4 at
-the log rate; measurements at the half step are linearly interpolated, controls held.
+the log rate; measurements at the half step are linearly interpolated, controls too (or held:
+`control_interpolation`, `ekf_model.stage_controls`).
 R is the measurement-noise intensity of the continuous filter: sigma^2 dt for samples of
 variance sigma^2 every dt (configurable, `measurement_intensity`).  A sample
 with a non-finite measurement contributes no innovation: the filter predicts through the gap.
@@ -80,7 +81,11 @@ class EKFConfig:
     state_sigma: tuple  # 12 measurement sigmas (R = sigma^2)
     turbulence_sigma: tuple = (0.2, 0.2, 0.2)  # m/s, V of Eq. (33)
     wind_model: str = "random_walk"
-    wind_process_sigma: float = 2.0  # m/s/sqrt(s): sqrt of the wind-state noise intensity
+    control_interpolation: str = "hold"  # controls between samples: hold | linear (ekf_model)
+    wind_process_sigma: float = 2.0  # m/s/sqrt(s): sqrt of the wind-state noise intensity at V_ref
+    wind_process_exponent: float = 0.0  # n of q = sigma_w^2 (V / V_ref)^n; 0: the paper
+    wind_process_ref_speed: float = 30.0  # m/s, V_ref: the airspeed where q = sigma_w^2
+    wind_process_min_speed: float = 10.0  # m/s, V_min: q(V < V_min) = q(V_min)
     gauss_markov_time: float = 10.0  # s, T_w of the first-order Gauss-Markov wind model
     state_process_sigma: tuple = (1e-3,) * 3 + (1e-4,) * 3 + (0.3,) * 3 + (1e-2,) * 3
     refresh_threshold: float = 0.05  # paper: 5 %
@@ -118,7 +123,13 @@ class EKFConfig:
             state_sigma=tuple(float(s) for s in state_sigma),
             turbulence_sigma=config.vector(cfg, "turbulence_sigma_mps", 3, prefix, lo=0.0),
             wind_model=wm,
+            control_interpolation=_choice(
+                cfg, "control_interpolation", ekf_model.CONTROL_INTERPOLATIONS, prefix
+            ),
             wind_process_sigma=config.positive(cfg, "wind_process_sigma", prefix),
+            wind_process_exponent=config.number(cfg, "wind_process_speed_exponent", prefix, lo=0.0),
+            wind_process_ref_speed=config.positive(cfg, "wind_process_ref_speed_mps", prefix),
+            wind_process_min_speed=config.positive(cfg, "wind_process_min_speed_mps", prefix),
             gauss_markov_time=config.positive(cfg, "gauss_markov_time_s", prefix),
             state_process_sigma=config.vector(
                 cfg, "state_process_sigma", 12, prefix, lo=0.0, strict_lo=True
@@ -176,17 +187,20 @@ class KalmanBucyFilter:
         """A (E,12,12), H (E,12,3) at E points in one model call (`ekf_model.jacobians_many`)."""
         return ekf_model.jacobians_many(self.model, self.cfg.jacobian, x, u, w)
 
-    def gain(self, A: np.ndarray, H: np.ndarray):
-        """Steady-state K (15, 12) and P (15, 15) of the augmented linear system."""
-        return kalman_bucy_gain(self.augmented(A, H), self.C, self.process_noise(H), self.R)
+    def gain(self, A: np.ndarray, H: np.ndarray, speed: float):
+        """Steady-state K (15, 12) and P (15, 15) of the augmented linear system designed at
+        airspeed `speed` [m/s]."""
+        Q = self.process_noise(H, speed)
+        return kalman_bucy_gain(self.augmented(A, H), self.C, Q, self.R)
 
     def augmented(self, A: np.ndarray, H: np.ndarray) -> np.ndarray:
         """A_a (..., 15, 15) of the state augmented with the wind, for A (..., 12, 12)."""
         return ekf_model.augmented(A, H, self.wind_decay)
 
-    def process_noise(self, H: np.ndarray) -> np.ndarray:
-        """Q_a (..., 15, 15) = blockdiag(H V H^T + Q_x, Q_w) for H (..., 12, 3)."""
-        return ekf_model.process_noise(H, self.cfg)
+    def process_noise(self, H: np.ndarray, speed) -> np.ndarray:
+        """Q_a (..., 15, 15) = blockdiag(H V H^T + Q_x, q(V) I) for H (..., 12, 3) at the
+        design airspeed(s) `speed` (...,) [m/s]."""
+        return ekf_model.process_noise(H, self.cfg, speed)
 
     # -- filter (refresh rule: ekf_refresh; solvers: ekf_sequential, ekf_parallel) ---------------
     def startups(self, x0, u0, n_samples: int, measured: bool) -> list:
@@ -198,8 +212,9 @@ class KalmanBucyFilter:
             return [Startup([], [], 0) for _ in range(B)]
         w0 = torch.zeros(B, 3, dtype=torch.float64)
         A, H = self._jacobians_many(x0, u0, w0)
-        Aa, Q = self.augmented(A, H), self.process_noise(H)
-        P_inf = np.stack([self.gain(A[e], H[e])[1] for e in range(B)])
+        speed = ekf_model.airspeed(x0, w0)
+        Aa, Q = self.augmented(A, H), self.process_noise(H, speed)
+        P_inf = np.stack([self.gain(A[e], H[e], speed[e])[1] for e in range(B)])
         P0 = np.zeros((B, 15, 15))
         if measured:  # x_e(0) = a measurement: its variance
             P0[:, :12, :12] = np.diag(self.sigma2)

@@ -30,7 +30,7 @@ import torch
 from .. import config
 from ..errors import ConfigError, RotorwindError
 from ..gcpause import without_gc
-from ..vehicle.dynamics import attitude_trig, rotation_body_to_ned, wind_in_body
+from . import ekf_model
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .likelihood_tuning import TuningConfig, tune
 from .linear_gaussian import kalman_filter, pseudo_measurements, rts_smoother, wind_moments
@@ -177,12 +177,7 @@ def linearise(model, x, u, w, chunk: int = 20000):
 def airspeed(x: np.ndarray, w: np.ndarray, ok: np.ndarray, floor: float) -> float:
     """Median airspeed |v_body - R_bi w| [m/s] over the measured samples, floored (the Dryden
     time scale tau = L / V)."""
-    xt = torch.as_tensor(x[ok])
-    R = rotation_body_to_ned(attitude_trig(xt[:, 3], xt[:, 4], xt[:, 5]))
-    wt = torch.as_tensor(w[ok])
-    wb = wind_in_body(R, wt[:, 0], wt[:, 1], wt[:, 2])
-    rel = torch.stack([xt[:, k] - wb[k] for k in range(3)], -1)
-    speed = float(torch.median(rel.norm(dim=-1))) if len(xt) else floor
+    speed = float(np.median(ekf_model.airspeed(x[ok], w[ok]))) if ok.any() else floor
     return max(speed, floor)
 
 

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from ..errors import RotorwindError
+from . import ekf_model
 from .base import Batch
 from .ekf_gain import _NK_EXACT, _Gain, _newton_kleinman
 from .ekf_refresh import _refresh_nodes
@@ -104,7 +105,8 @@ class _Relaxation(WindowRelaxation):
         w = torch.from_numpy(np.ascontiguousarray(states[:, 12:]))
         u = torch.from_numpy(np.ascontiguousarray(controls))
         (A, H), masks = self.tap.call(flt._jacobians_many, x, u, w)
-        Aa, Q = flt.augmented(A, H), flt.process_noise(H)
+        speed = ekf_model.airspeed(x, w)
+        Aa, Q = flt.augmented(A, H), flt.process_noise(H, speed)
         E = len(states)
         P = np.zeros((E, 15, 15))
         ok = np.isfinite(Aa).all((-1, -2))
@@ -130,7 +132,7 @@ class _Relaxation(WindowRelaxation):
         for e in range(E):
             if (exact or warm is None) and not done[e] and np.isfinite(Aa[e]).all():
                 try:
-                    K[e], P[e] = flt.gain(A[e], H[e])
+                    K[e], P[e] = flt.gain(A[e], H[e], speed[e])
                 except RotorwindError:
                     out.append(None)
                     continue
@@ -316,10 +318,10 @@ class _Relaxation(WindowRelaxation):
         flt, dt, f0 = self.flt, self.dt, self.front[i]
         s, gain, refreshes = self.G[i, 0].copy(), self.gain[i], []
 
-        def slope(v, a, z, ok):
-            """Eq. (35) at v (15,) with controls u_a, measurement z and its weight ok."""
+        def slope(v, uu, z, ok):
+            """Eq. (35) at v (15,) with controls uu, measurement z and its weight ok."""
             vt = torch.from_numpy(v)
-            f = rhs(vt[:12], torch.from_numpy(self.u[i, a]), vt[12:])
+            f = rhs(vt[:12], torch.from_numpy(uu), vt[12:])
             out = gain.K @ ((z - v[:12]) * ok)
             out[:12] += f.numpy()
             out[12:] -= flt.wind_decay * v[12:]
@@ -329,10 +331,13 @@ class _Relaxation(WindowRelaxation):
             a = f0 + n
             z0, z1, ok0, ok1 = self.z[i, a], self.z[i, a + 1], self.ok[i, a], self.ok[i, a + 1]
             zm, okm = (z0 + z1) / 2, ok0 * ok1
-            k1 = slope(s, a, z0, ok0)
-            k2 = slope(s + dt / 2 * k1, a, zm, okm)
-            k3 = slope(s + dt / 2 * k2, a, zm, okm)
-            k4 = slope(s + dt * k3, a, z1, ok1)
+            u0, um, u1 = ekf_model.stage_controls(
+                self.u[i, a], self.u[i, a + 1], self.cfg.control_interpolation
+            )
+            k1 = slope(s, u0, z0, ok0)
+            k2 = slope(s + dt / 2 * k1, um, zm, okm)
+            k3 = slope(s + dt / 2 * k2, um, zm, okm)
+            k4 = slope(s + dt * k3, u1, z1, ok1)
             s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             if not np.isfinite(s).all():
                 raise RotorwindError(f"EKF diverged at t = {self.t[a]:.2f} s")

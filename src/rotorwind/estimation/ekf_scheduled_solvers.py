@@ -12,6 +12,7 @@ import torch
 from ..errors import RotorwindError
 from .base import Batch
 from .ekf_gain_table import GainTable, schedule_variables
+from .ekf_model import stage_controls
 from .ekf_sequential import _initial_state
 from .relaxation import WindowRelaxation, _chain, linear_rk4
 
@@ -99,15 +100,17 @@ class _Run:
         corr = torch.einsum("bij,bj->bi", K, (zz - s[:, :12]) * ok[:, None])
         return torch.cat([f + corr[:, :12], corr[:, 12:] - self.flt.wind_decay * s[:, 12:]], 1)
 
-    def rk4(self, s, K, un, z0, z1, ok0, ok1, call=None):
+    def rk4(self, s, K, un, un1, z0, z1, ok0, ok1, call=None):
         """One RK4 step of the filter from s (B', 15) over dt, K held; measurements linear in
-        between (their mean at the midpoint), controls held, as the refreshed filter."""
+        between (their mean at the midpoint), controls u_n, u_n+1 by
+        `ekf_model.stage_controls`, as the refreshed filter."""
         dt = self.dt
         zm, okm = (z0 + z1) / 2, ok0 * ok1
-        k1 = self.slope(s, K, un, z0, ok0, call)
-        k2 = self.slope(s + dt / 2 * k1, K, un, zm, okm, call)
-        k3 = self.slope(s + dt / 2 * k2, K, un, zm, okm, call)
-        k4 = self.slope(s + dt * k3, K, un, z1, ok1, call)
+        u0, um, u1 = stage_controls(un, un1, self.flt.cfg.control_interpolation)
+        k1 = self.slope(s, K, u0, z0, ok0, call)
+        k2 = self.slope(s + dt / 2 * k1, K, um, zm, okm, call)
+        k3 = self.slope(s + dt / 2 * k2, K, um, zm, okm, call)
+        k4 = self.slope(s + dt * k3, K, u1, z1, ok1, call)
         return s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
@@ -132,6 +135,7 @@ class _ScheduledSequential(_Run):
                 torch.from_numpy(s),
                 torch.from_numpy(K),
                 self.u[:, n],
+                self.u[:, n + 1],
                 self.z[:, n],
                 self.z[:, n + 1],
                 self.ok[:, n],
@@ -203,7 +207,8 @@ class _ScheduledRelaxation(_Run, WindowRelaxation):
             ok0 = torch.from_numpy(self.ok[i, a : a + 1])
             ok1 = torch.from_numpy(self.ok[i, a + 1 : a + 2])
             un = torch.from_numpy(self.u[i, a : a + 1])
-            s = self.rk4(s, torch.from_numpy(K), un, z0, z1, ok0, ok1, rhs)
+            un1 = torch.from_numpy(self.u[i, a + 1 : a + 2])
+            s = self.rk4(s, torch.from_numpy(K), un, un1, z0, z1, ok0, ok1, rhs)
             if not bool(torch.isfinite(s).all()):
                 raise RotorwindError(f"scheduled EKF diverged at t = {self.t[a]:.2f} s")
             self.G[i, n + 1] = s[0].numpy()

@@ -6,6 +6,7 @@ import numpy as np
 import torch
 
 from ..errors import RotorwindError
+from . import ekf_model
 from .base import Batch
 
 
@@ -34,7 +35,7 @@ def sequential(flt, b: Batch, z, u, scales, starts):
 
     def refresh(i, n):
         A, H = flt._jacobians(xe[i], u[i, n], we[i])
-        Ki, P = flt.gain(A, H)
+        Ki, P = flt.gain(A, H, float(ekf_model.airspeed(xe[i], we[i])))
         K[i] = torch.from_numpy(Ki)
         Pww[i] = P[12:, 12:]
         lin_pt[i] = np.concatenate([xe[i, :9].numpy(), we[i].numpy()])
@@ -72,13 +73,14 @@ def sequential(flt, b: Batch, z, u, scales, starts):
                 refresh(i, n)
         if n == N - 1:
             break
-        un, z0, z1 = u[:, n], z[:, n], z[:, n + 1]
+        u0, um, u1 = ekf_model.stage_controls(u[:, n], u[:, n + 1], flt.cfg.control_interpolation)
+        z0, z1 = z[:, n], z[:, n + 1]
         ok0, ok1 = valid[:, n], valid[:, n + 1]
         zm, okm = (z0 + z1) / 2, ok0 * ok1
-        k1 = deriv(xe, we, un, z0, ok0)
-        k2 = deriv(xe + dt / 2 * k1[0], we + dt / 2 * k1[1], un, zm, okm)
-        k3 = deriv(xe + dt / 2 * k2[0], we + dt / 2 * k2[1], un, zm, okm)
-        k4 = deriv(xe + dt * k3[0], we + dt * k3[1], un, z1, ok1)
+        k1 = deriv(xe, we, u0, z0, ok0)
+        k2 = deriv(xe + dt / 2 * k1[0], we + dt / 2 * k1[1], um, zm, okm)
+        k3 = deriv(xe + dt / 2 * k2[0], we + dt / 2 * k2[1], um, zm, okm)
+        k4 = deriv(xe + dt * k3[0], we + dt * k3[1], u1, z1, ok1)
         xe = xe + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
         we = we + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         if not bool(torch.isfinite(xe).all()):

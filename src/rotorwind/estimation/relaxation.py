@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from .base import Batch
+from .ekf_model import stage_controls
 
 _RK4_NODES = (0.5, 0.5, 1.0)  # stage k+1 starts at s_n + a_k dt slope_k
 
@@ -186,14 +187,17 @@ class WindowRelaxation:
     def _inputs(self):
         """Measurements zs (B, W, 4, 12), innovation masks oks (B, W, 4) and controls
         us (B, W, 4, 4) at the RK4 stages of every window step, as the sequential filter
-        takes them: z and validity at the ends, their mean and product at the midpoint."""
+        takes them: z and validity at the ends, their mean and product at the midpoint, the
+        controls by `ekf_model.stage_controls`."""
         idx = self.front[:, None] + np.arange(self.W + 1)
         zn, okn = self.z[self.bi, idx], self.ok[self.bi, idx]
         z0, z1, ok0, ok1 = zn[:, :-1], zn[:, 1:], okn[:, :-1], okn[:, 1:]
         zm, okm = (z0 + z1) / 2, ok0 * ok1
         zs = np.stack([z0, zm, zm, z1], 2)
         oks = np.stack([ok0, okm, okm, ok1], 2)
-        us = np.repeat(self.u[self.bi, idx[:, :-1]][:, :, None], 4, 2)
+        un = self.u[self.bi, idx]
+        u0, um, u1 = stage_controls(un[:, :-1], un[:, 1:], self.cfg.control_interpolation)
+        us = np.stack([u0, um, um, u1], 2)
         return zs, oks, us
 
     def _deriv(self, S, K, zs, us, oks):
