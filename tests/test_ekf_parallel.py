@@ -73,11 +73,12 @@ def test_parallel_equals_sequential_noisy_flight(model, noisy):
 
 
 def test_parallel_equals_sequential_through_dropout(model, noisy):
-    log = copy.deepcopy(noisy)
-    gap = (log.t > 0.7) & (log.t < 1.3)
+    # 1.2 s (was 2 s with window 150): the same 0.6 s gap, now across a window boundary (75)
+    log = copy.deepcopy(noisy.slice(0.0, 1.2))
+    gap = (log.t > 0.3) & (log.t < 0.9)
     log.state[gap] = np.nan
-    log.state[np.flatnonzero(log.t > 1.6)[0]] = np.nan  # and a single lost sample
-    seq, par = _both(model, log, window=150)
+    log.state[np.flatnonzero(log.t > 1.0)[0]] = np.nan  # and a single lost sample
+    seq, par = _both(model, log, window=75)
     _assert_same(seq, par)
     assert not par[0].covered[gap].any()
 
@@ -97,32 +98,49 @@ def test_long_dropout_steps_on_sequentially(model, noisy):
     assert par[0].diagnostics["direct_steps"] > 0
 
 
-@pytest.mark.parametrize("window", [1, 7, 10_000])
-def test_window_size_does_not_change_the_result(model, noisy, window):
+@pytest.fixture(scope="module")
+def half_second(model, noisy):
+    """The first 0.5 s and its sequential estimate (44 refreshes), computed once: the window
+    only changes the parallel solver's work, so the three window sizes share this reference."""
     log = noisy.slice(0.0, 0.5)
-    seq, par = _both(model, log, window=window)
+    batch = stack_logs(log, "state", "state")
+    cfg = EKFConfig(state_sigma=PAPER_STATE_SIGMA, solver="sequential", refresh_noise_floor=0.0)
+    return batch, KalmanBucyFilter(model, cfg).estimate_batch(batch)
+
+
+@pytest.mark.xdist_group("ekf_parallel_half_second")  # one worker builds the shared reference
+@pytest.mark.parametrize("window", [1, 7, 10_000])
+def test_window_size_does_not_change_the_result(model, half_second, window):
+    batch, seq = half_second
+    cfg = EKFConfig(
+        state_sigma=PAPER_STATE_SIGMA, solver="parallel", refresh_noise_floor=0.0, window=window
+    )
+    par = KalmanBucyFilter(model, cfg).estimate_batch(batch)
+    assert seq[0].diagnostics["refreshes"] > 20
     _assert_same(seq, par)
 
 
 def test_batched_flights_refresh_on_their_own(model, noisy):
     other = copy.deepcopy(noisy)
     other.state = other.state + 0.02 * np.random.default_rng(2).standard_normal(other.state.shape)
-    logs = [noisy.slice(0.0, 1.0), other.slice(0.0, 1.0)]
+    # 0.5 s each (was 1 s): 44 and 48 refreshes (measured), still each flight its own count
+    logs = [noisy.slice(0.0, 0.5), other.slice(0.0, 0.5)]
     seq, par = _both(model, logs)
     _assert_same(seq, par)
     assert seq[0].diagnostics["refreshes"] != seq[1].diagnostics["refreshes"]
 
 
 @pytest.mark.parametrize(
-    "cfg",
-    [
-        {"wind_model": "gauss_markov", "gauss_markov_time": 2.0},
-        {"measurement_intensity": "sigma2", "refresh_threshold": 0.02},
-        {"refresh_noise_floor": 3.0},
+    ("cfg", "duration"),
+    [  # s: long enough for many refreshes (0.5 s: 44 and 22 measured; the floor needs 1.5 s)
+        ({"wind_model": "gauss_markov", "gauss_markov_time": 2.0}, 0.5),
+        ({"measurement_intensity": "sigma2", "refresh_threshold": 0.02}, 0.5),
+        ({"refresh_noise_floor": 3.0}, 1.5),
     ],
 )
-def test_parallel_equals_sequential_other_settings(model, noisy, cfg):
-    seq, par = _both(model, noisy.slice(0.0, 1.5), **cfg)
+def test_parallel_equals_sequential_other_settings(model, noisy, cfg, duration):
+    seq, par = _both(model, noisy.slice(0.0, duration), **cfg)
+    assert seq[0].diagnostics["refreshes"] > 1  # the refresh bookkeeping is compared too
     _assert_same(seq, par)
 
 
@@ -156,7 +174,8 @@ def test_central_differences_agree_to_their_round_off(model, noisy):
     """Centred differences (step 1e-6) turn round-off in the state into Jacobian noise of
     ~eps |f| / h ~ 1e-9 relative; the two solvers' states differ at round-off, so their
     gains, and winds, agree to that level rather than to 1e-9 m/s."""
-    seq, par = _both(model, noisy.slice(0.0, 1.5), jacobian="central_difference")
+    # 0.5 s (was 1.5 s): ~44 refreshes, each a centred-difference Jacobian of both solvers
+    seq, par = _both(model, noisy.slice(0.0, 0.5), jacobian="central_difference")
     assert np.abs(par[0].wind - seq[0].wind).max() < 1e-7
     assert par[0].diagnostics["refreshes"] == seq[0].diagnostics["refreshes"]
 
@@ -166,7 +185,7 @@ def test_envelope_counts_match(noisy):
     sequential filter, however often the sweeps evaluated it."""
     params = default_vehicle()
     coefs = AnalyticCoefficientSet(params)
-    log = noisy.slice(0.0, 1.5)
+    log = noisy.slice(0.0, 0.5)  # 0.5 s (was 1.5 s): 51 samples, half of them outside the box
     probe = network_model(params, coefs)
     with torch.no_grad():
         aux = probe.evaluate(
