@@ -102,6 +102,9 @@ class AnalyticRHS:
         self.pscale = ms * rp.omega  # torque coefficient -> shaft power [W]
 
     # ------------------------------------------------------------------ inflow
+    # _NEWTON: F(li) = li (2 d + c1) - c0 with d = sqrt(mu^2 + lam^2), lam = li - muz, has
+    # F' = 2 d + c1 + 2 t with t = li lam / d (0 on the floor d = floor), so the Newton step
+    # li - F / F' = (c0 / 2 + li t) / (d + c1 / 2 + t): 11 operations a step instead of 14
 
     @staticmethod
     def _unique(mu2, muz):
@@ -118,14 +121,15 @@ class AnalyticRHS:
         li = self.last_li
         if li is None or not self._unique(mu2, muz):
             li = (abs(c0) / 2 + 1e-6) ** 0.5 * (1.0 if c0 >= 0 else -1.0) + max(muz, 0.0)
+        h0, h1 = c0 / 2, c1 / 2
         for _ in range(self.iterations + 1):
             lam = li - muz
             d = math.sqrt(mu2 + lam * lam)
-            if d > floor:  # F = li s - c0 with s = 2 d + c1, F' = s + 2 li lam / d
-                s = 2 * d + c1
-                new = li - (li * s - c0) / (s + 2 * li * lam / d)
-            else:  # on the floor: F is linear in li
-                new = c0 / (2 * floor + c1)
+            if d > floor:  # the Newton step li - F / F' rewritten, see _NEWTON
+                t = li * lam / d
+                new = (h0 + li * t) / (d + h1 + t)
+            else:  # on the floor F is linear in li
+                new = h0 / (floor + h1)
             if abs(new - li) <= 1e-15:
                 li = new
                 break
@@ -154,8 +158,8 @@ class AnalyticRHS:
         li, lam = (lo + hi) / 2, (lo + hi) / 2 - muz
         d = math.sqrt(mu2 + lam * lam)
         if d > floor:
-            s = 2 * d + c1
-            return li - (li * s - c0) / (s + 2 * li * lam / d)
+            t = li * lam / d
+            return (c0 / 2 + li * t) / (d + c1 / 2 + t)
         return c0 / (2 * floor + c1)
 
     def _inflow_arrays(self, c0, c1, mu2, muz):
@@ -163,20 +167,20 @@ class AnalyticRHS:
         most iterations + 1; a converged flight stays at its root), then the bisection where
         the residual is still large."""
         floor = self.floor
+        h0, h1 = c0 / 2, c1 / 2  # the Newton step as in _NEWTON
 
         def step_free(li):  # no flight on the floor (d >= mu > floor)
             lam = li - muz
             d = np.sqrt(mu2 + lam * lam)
-            s = 2 * d + c1
-            return li - (li * s - c0) / (s + 2 * li * lam / d)
+            t = li * lam / d
+            return (h0 + li * t) / (d + h1 + t)
 
         def step_floor(li):
             lam = li - muz
             d_raw = np.sqrt(mu2 + lam * lam)
-            active = d_raw > floor
             d = np.maximum(d_raw, floor)
-            s = 2 * d + c1
-            return li - (li * s - c0) / (s + np.where(active, 2 * li * lam / d, 0.0))
+            t = np.where(d_raw > floor, li * lam / d, 0.0)
+            return (h0 + li * t) / (d + h1 + t)
 
         li = self._start_arrays(c0, mu2, muz)
         step = step_free if mu2.min() > floor * floor else step_floor
