@@ -19,6 +19,7 @@ estimators: [vt, smoother, ekf]  # entries of estimator_configs to run
 estimator_configs:
   ekf:
     initial_state: truth  # paper: x_e(0) = x(0), as the evaluation sets it
+    initial_wind_sigma_mps: 0.0  # no start-up from the true x(0), as the evaluation's paper variant (docs/tuning.md)
 parameters: [mass, inertia, rotor_radius, lift_slope, drag_fx, drag_fz]  # rotorwind.experiments.model_error.PARAMETERS
 step_pct: 5.0             # %, relative error of each parameter; issue 12 (mass 5 % high measured)
 linearity: true           # also fly -step_pct: central slope and a linearity figure

@@ -9,7 +9,7 @@ estimators: [vt, ekf]
 variants:                 # the paper's setting (a claim about the paper's estimators)
   - name: paper
     sensors: {}
-    estimator_overrides: {vt: {use_true_state: true}, ekf: {initial_state: truth}}
+    estimator_overrides: {vt: {use_true_state: true}, ekf: {initial_state: truth, initial_wind_sigma_mps: 0.0}}  # as the evaluation's paper variant (no start-up from the true x(0): docs/tuning.md)
 
 hydra:
   callbacks:
