@@ -74,7 +74,7 @@ class _GenericLoads(AnalyticLoads):
 
 def test_flight_through_the_kernel_is_the_generic_flight():
     """2 s of turbulent flight (case 3's wind, 400 RK4 steps): the kernel's flight and the
-    generic path's agree to 1e-12 (measured: state 1.4e-14, accel 2.5e-14)."""
+    generic path's agree to 1e-12 (measured: state 7.1e-15, accel 2.3e-14)."""
     from rotorwind.flight.lqr import LQRConfig, StabilityAugmentation
     from rotorwind.flight.simulate import SimConfig
     from rotorwind.flight.wind import build_wind
