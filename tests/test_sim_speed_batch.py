@@ -27,14 +27,35 @@ def ensemble():
     return setup, bs.level_ensemble(setup, 3)
 
 
-def test_in_place_rk4_sums_are_the_plain_expressions():
+class _Still:
+    """A controller stub: no moving reference, no control."""
+
+    def set_time(self, t):
+        pass
+
+    def law(self, x):
+        return None
+
+
+def test_in_place_rk4_is_the_plain_expression():
+    """The in-place stages and sum are x + dt/6 (k1 + 2 k2 + 2 k3 + k4) bit for bit (a
+    nonlinear f with the stage winds, so every stage differs)."""
     rng = np.random.default_rng(0)
-    x, k1, k2, k3, k4 = (rng.normal(size=(12, 7)) for _ in range(5))
+    A, x, wm, we = rng.normal(size=(12, 12)), rng.normal(size=(12, 7)), 0.3, -0.2
     out = np.empty_like(x)
-    np.testing.assert_array_equal(bs._axpy(x, 0.005, k1, out), x + 0.005 * k1)
-    h6 = 0.01 / 6
-    plain = x + h6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    np.testing.assert_array_equal(bs._rk4_sum(x, h6, k1, k2, k3, k4, out), plain)
+    np.testing.assert_array_equal(bs._axpy(x, 0.005, x, out), x + 0.005 * x)
+
+    def f(x, u, w, full):
+        return np.tanh(A @ x) + w
+
+    dt = 0.01
+    k1 = f(x, None, 0.1, False)
+    k2 = f(x + dt / 2 * k1, None, wm, False)
+    k3 = f(x + dt / 2 * k2, None, wm, False)
+    k4 = f(x + dt * k3, None, we, False)
+    plain = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    got = bs._rk4_rest(f, _Still(), 0.0, x, k1, wm, we, dt, out)
+    np.testing.assert_array_equal(got, plain)
 
 
 def test_shared_gain_law_is_the_per_flight_law(ensemble):

@@ -171,22 +171,31 @@ def _axpy(x, h, k, out):
     return out
 
 
-def _rk4_sum(x, h6, k1, k2, k3, k4, tmp):
-    """x + h6 (k1 + 2 k2 + 2 k3 + k4) with the same operations in the same order, in place
-    (a fresh array: the logged rows keep the step's state)."""
-    s = k2 * 2.0
-    s += k1
-    s += np.multiply(k3, 2.0, out=tmp)
-    s += k4
-    s *= h6
-    s += x
-    return s
+def _rk4_rest(f, ctl, t, x, k1, wm, we, dt, stage):
+    """The RK4 step from its first stage k1: x + dt/6 (k1 + 2 k2 + 2 k3 + k4) with the same
+    operations in the same order, accumulated in place so that fewer (12, B) arrays are live
+    (a fresh array: the logged rows keep the step's state); wm, we: the stages' winds."""
+    h2 = dt / 2
+    ctl.set_time(t + h2)
+    xs = _axpy(x, h2, k1, stage)
+    k = f(xs, ctl.law(xs), wm, False)  # k2
+    acc = k * 2.0
+    acc += k1
+    xs = _axpy(x, h2, k, stage)
+    k = f(xs, ctl.law(xs), wm, False)  # k3
+    xs = _axpy(x, dt, k, stage)
+    k *= 2.0
+    acc += k
+    ctl.set_time(t + dt)
+    acc += f(xs, ctl.law(xs), we, False)  # k4
+    acc *= dt / 6
+    acc += x
+    return acc
 
 
 def _chunk(f, sases, wh, ends, x, n_steps, cfg, first):
     """One chunk's RK4 loop; wh (2 n_steps + 1, 3, B), ends (n_steps, 3, B), x (12, B)."""
     dt, every = cfg.dt, cfg.log_every
-    h2, h6 = dt / 2, dt / 6
     ctl = _Controllers(sases)
     stage = np.empty_like(x)  # the stage states' buffer (each is used before the next is made)
     rows = []
@@ -202,16 +211,7 @@ def _chunk(f, sases, wh, ends, x, n_steps, cfg, first):
             rows.append((x, k1, u, w1, acc, aux))
         if n == n_steps:
             break
-        wm = wh[2 * n + 1]
-        ctl.set_time(t + h2)
-        xs = _axpy(x, h2, k1, stage)
-        k2 = f(xs, ctl.law(xs), wm, False)
-        xs = _axpy(x, h2, k2, stage)
-        k3 = f(xs, ctl.law(xs), wm, False)
-        ctl.set_time(t + dt)
-        xs = _axpy(x, dt, k3, stage)
-        k4 = f(xs, ctl.law(xs), ends[n], False)
-        x = _rk4_sum(x, h6, k1, k2, k3, k4, stage)
+        x = _rk4_rest(f, ctl, t, x, k1, wh[2 * n + 1], ends[n], dt, stage)
     # (N, C, B) -> (B, N, C) per logged quantity
     return [np.stack(c).transpose(2, 0, 1) for c in zip(*rows, strict=True)], ctl
 
