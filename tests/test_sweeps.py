@@ -13,7 +13,9 @@ from rotorwind.errors import ConfigError
 from rotorwind.evaluation.sweep_summary import SweepSummary
 from rotorwind.experiments.claims import amax_table, refresh_table
 
-SHORT = ["duration_s=2.0", "coefficients=analytic"]
+# n_jobs=1: each job runs its cases in its own process (the launcher's jobs are the parallel
+# level here); evaluate's default of 2 would start two more torch-importing workers per job.
+SHORT = ["duration_s=2.0", "coefficients=analytic", "n_jobs=1"]
 
 
 def _multirun(tmp_path, *overrides):
@@ -48,10 +50,15 @@ def test_refresh_sweep_two_points(tmp_path):
 
 @pytest.mark.slow
 def test_monte_carlo_two_seeds(tmp_path):
-    out = _multirun(tmp_path, "+experiment=monte_carlo", "seed=0,1", "cases=[case3]")
+    # two estimators (the experiment's four add minutes, not plumbing): the aggregate over
+    # seeds is still per case and per estimator
+    out = _multirun(
+        tmp_path, "+experiment=monte_carlo", "seed=0,1", "cases=[case3]", "estimators=[vt,ekf]"
+    )
     agg = json.loads((out / "aggregate.json").read_text())
     assert agg["runs"] == 2 and sorted(agg["seeds"]) == [0, 1]
     assert agg["cases"]["case3"]["vt"]["mean_err_mps"]["ug"]["n"] == 2
+    assert agg["cases"]["case3"]["ekf"]["mean_err_mps"]["ug"]["n"] == 2
     assert (out / "aggregate.png").exists()
 
 
