@@ -33,11 +33,6 @@ def compose_train(overrides=()):
         return compose("train", overrides=list(overrides))
 
 
-def compose_verify(overrides=()):
-    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-        return compose("verify", overrides=list(overrides))
-
-
 def tiny_train_cfg(tmp_path, *extra):
     return compose_train(
         TINY_TRAIN + [f"run_dir={tmp_path / 'run'}", f"export_dir={tmp_path / 'export'}", *extra]

@@ -378,11 +378,12 @@ def test_script_flies_a_short_case(tmp_path):
     assert json.loads((run_dir / "summary.json").read_text())["sim_time_s"] == pytest.approx(1.0)
 
 
-@pytest.mark.slow
-def test_script_flies_a_case_shortened_by_duration_only(tmp_path):
-    proc, run_dir = _script(tmp_path, "case=case1", "case.duration_s=1", "progress=false")
-    assert proc.returncode == 0, proc.stderr
-    assert (run_dir / "flight.npz").is_file()
+def test_flies_a_case_shortened_by_duration_only(tmp_path):
+    """case1 with only `case.duration_s` (its window clipped), through the script's task in this
+    process: the command line itself is test_script_flies_a_short_case's."""
+    cfg = compose_cfg(["case=case1", "case.duration_s=1", "progress=false"])
+    assert run(cfg, tmp_path / "run")["sim_time_s"] == pytest.approx(1.0)
+    assert (tmp_path / "run" / "flight.npz").is_file()
 
 
 # --------------------------------------------------------------------------- shortened cases

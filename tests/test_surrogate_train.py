@@ -7,13 +7,12 @@ from pathlib import Path
 import pytest
 import torch
 from scripts_runner import run_script
-from surrogate_fixtures import TINY_TRAIN, compose_train, compose_verify, tiny_train_cfg
+from surrogate_fixtures import TINY_TRAIN, compose_train, tiny_train_cfg
 
 from rotorwind.errors import CheckpointError, ConfigError
 from rotorwind.paths import CHECKPOINT_DIR
 from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.surrogate.train import train
-from rotorwind.surrogate.verify import verify
 
 
 def _tb(folder):
@@ -107,10 +106,20 @@ def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path, tiny_run):
     # the operating-point schedule's check (its rows are not asserted here; tests/test_schedule.py
     # holds it) cut to one direct trim between its nodes, as below
     one_trim = ["schedule.speeds_mps=[26.25]", "schedule.climbs_mps=[0.0]"]
-    cfg = compose_verify([f"checkpoints={export}", "grid_points=21", *one_trim])
-    report = verify(cfg, run_dir=tmp_path / "verify")
+    # one verification, through the script (it exits non-zero when a network misses the
+    # target); its verify.json is the report verify() returns
+    out = run_script(
+        "verify_surrogates",
+        f"checkpoints={export}",
+        "grid_points=21",
+        *one_trim,
+        f"hydra.run.dir={tmp_path / 'verify_script'}",
+    )
+    assert out.returncode == 1, out.stderr[-2000:]
+    assert "FAILED" in out.stdout
+    report = json.loads((tmp_path / "verify_script" / "verify.json").read_text())
     assert not report["passed"] and report["derivatives_ok"]
-    rows = json.loads((tmp_path / "verify" / "verify.json").read_text())["coefficients"]
+    rows = report["coefficients"]
     assert [r["name"] for r in rows] == [
         "Cx",
         "Cy",
@@ -127,16 +136,6 @@ def test_verify_reports_and_fails_on_an_undertrained_export(tmp_path, tiny_run):
     ]
     for r in rows:
         assert {"name", "max_abs_err", "max_abs_value", "max_err_pct"} <= set(r)
-    # the script exits non-zero when a network misses the target
-    out = run_script(
-        "verify_surrogates",
-        f"checkpoints={export}",
-        "grid_points=21",
-        *one_trim,
-        f"hydra.run.dir={tmp_path / 'verify_script'}",
-    )
-    assert out.returncode == 1, out.stderr[-2000:]
-    assert "FAILED" in out.stdout and (tmp_path / "verify_script" / "verify.json").is_file()
     assert not (tiny_run[0] / "verify").exists()  # the shared run's folder is left as it was
 
 

@@ -6,12 +6,14 @@ import math
 
 import pytest
 import yaml
+from hydra import compose, initialize_config_dir
 from scripts_runner import run_script
 from surrogate_fixtures import TINY_TRAIN
 
 from rotorwind.errors import CheckpointError, ConfigError
 from rotorwind.paths import CHECKPOINT_DIR, CONF_DIR
 from rotorwind.surrogate.export import load_coefficient_set
+from rotorwind.tasks import estimate as estimate_task
 from rotorwind.tasks.trim_table import trim_rows
 from rotorwind.vehicle.params import VehicleParams, default_vehicle
 
@@ -153,15 +155,20 @@ def test_small_fan_pipeline_end_to_end(tmp_path):
         load_coefficient_set(out / "checkpoints", default_vehicle())
     with pytest.raises(CheckpointError, match="vehicle parameter mismatch"):
         load_coefficient_set(None, _small())
-    # ... and through the script: the shipped vehicle's model, the pipeline's own flight log
-    r = run_script(
-        "estimate",
-        "vehicle=shrouded_fan",
-        "estimator=vt",
-        f"log={out / 'flight' / 'flight.npz'}",
-        f"checkpoints={out / 'checkpoints'}",
-        "score_from_s=2",
-        f"hydra.run.dir={tmp_path / 'refused'}",
-        cwd=tmp_path,
-    )
-    assert r.returncode == 2 and "vehicle parameter mismatch" in r.stderr, r.stderr[-2000:]
+    # ... and through the estimate task: the shipped vehicle's model, the pipeline's own flight
+    # log (in this process: that scripts/estimate.py turns a project error into exit code 2 is
+    # tests/test_file_errors.py's CLI test; the pipeline above ran the script itself)
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        cfg = compose(
+            "estimate",
+            overrides=[
+                "vehicle=shrouded_fan",
+                "estimator=vt",
+                f"log={out / 'flight' / 'flight.npz'}",
+                f"checkpoints={out / 'checkpoints'}",
+                "score_from_s=2",
+            ],
+        )
+    with pytest.raises(CheckpointError, match="vehicle parameter mismatch"):
+        estimate_task.run(cfg, tmp_path / "refused")
+    assert not (tmp_path / "refused" / "estimate.npz").exists()
