@@ -26,14 +26,25 @@ def estimator():
 
 @pytest.fixture(scope="module")
 def logs():
+    """Three 0.5 s flights in different winds (51 samples each: the per-step recursion, the
+    batch's independence and the chunking are what is compared, not the wind reached)."""
     winds = ([1.0, 1.0, -1.0], [-2.0, 0.5, 0.0], [0.0, -1.5, 0.5])
     return [
-        short_flight(1.0, {"mean_mps": w}, noise=True, seed=s) for s, w in enumerate(winds, start=4)
+        short_flight(0.5, {"mean_mps": w}, noise=True, seed=s) for s, w in enumerate(winds, start=4)
     ]
 
 
-def test_batch_gives_each_flights_own_solution(estimator, logs):
-    batch = estimator.estimate_batch(stack_logs(logs, "state_true", "accel"))
+@pytest.fixture(scope="module")
+def batch(estimator, logs):
+    """The three flights in one batch of the sequential solver (shared by two tests)."""
+    return estimator.estimate_batch(stack_logs(logs, "state_true", "accel"))
+
+
+SHARED_BATCH = pytest.mark.xdist_group("vt_batch_shared")  # one worker builds `batch`
+
+
+@SHARED_BATCH
+def test_batch_gives_each_flights_own_solution(estimator, logs, batch):
     for log, est in zip(logs, batch, strict=True):
         own = estimator.estimate_batch(stack_logs(log, "state_true", "accel"))[0]
         # measured <= 2.8e-17 m/s and rms equal (BLAS blocking depends on the batch size)
@@ -55,10 +66,10 @@ def test_metric_pass_in_chunks_equals_one_chunk(estimator, logs, samples):
         np.testing.assert_allclose(c.numpy(), a.numpy(), rtol=1e-13, atol=1e-13)
 
 
-def test_batch_equals_the_parallel_solver_of_each_flight(estimator, logs):
+@SHARED_BATCH
+def test_batch_equals_the_parallel_solver_of_each_flight(estimator, logs, batch):
     """An independent path: the parallel solver (window sweeps, no per-step loop) converged
     tightly on each flight alone gives the batched sequential wind to well within 1e-9 m/s."""
-    batch = estimator.estimate_batch(stack_logs(logs, "state_true", "accel"))
     parallel = VariationalEstimator(estimator.model, VTConfig(solver="parallel", tol=1e-13))
     for log, est in zip(logs, batch, strict=True):
         own = parallel.estimate_batch(stack_logs(log, "state_true", "accel"))[0]
