@@ -10,12 +10,14 @@ import copy
 
 import numpy as np
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 
 from rotorwind.errors import EnvelopeError
 from rotorwind.flight import batch_simulate as bs
 from rotorwind.flight.run import Setup, fly
 from rotorwind.paths import CONF_DIR
+from rotorwind.vehicle.dynamics import AnalyticLoads, VehicleModel
 
 
 @pytest.fixture(scope="module")
@@ -100,3 +102,21 @@ def test_level_batch_is_the_single_flight_to_round_off(ensemble):
     assert np.abs(res.accel[0] - single.accel).max() <= 1e-12
     assert np.abs(res.controls[0] - single.controls).max() <= 1e-14
     assert np.abs(res.state[1] - single.state).max() > 1e-6  # another wind: not one flight
+
+
+class _GenericLoads(AnalyticLoads):
+    """The same loads under another type: the batch takes the generic (torch) path."""
+
+
+def test_generic_path_batch_is_the_kernel_batch(ensemble):
+    """The generic path (model.evaluate on (B, 12) tensors, its rows scaled in place by the
+    RK4 sum) flies the kernel's flights: measured state 1.8e-15, accel 1.8e-14 (0.3 s)."""
+    torch.set_default_dtype(torch.float64)
+    _, (model, sases, wh, x0, _, sim, wl) = ensemble
+    n = 30
+    a = bs.batch_simulate(model, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl)
+    generic = VehicleModel(model.params, _GenericLoads(model.params))
+    b = bs.batch_simulate(generic, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl)
+    assert np.abs(a.state - b.state).max() <= 1e-12
+    assert np.abs(a.accel - b.accel).max() <= 1e-11
+    assert np.abs(a.state[:, -1] - x0).max() > 1e-4  # the flights moved
