@@ -135,7 +135,8 @@ def test_steady_wind_recovered(kind, exact_model, steady_log):
 @pytest.mark.parametrize("metric", ["gradient", "gauss_newton"])
 @pytest.mark.parametrize("costate", ["literal", "leaky", "algebraic"])
 def test_vt_parallel_equals_sequential(model, noisy_short, metric, costate):
-    batch = stack_logs(noisy_short.slice(0, 1.0), "state_true", "accel")
+    # 0.5 s (51 samples, was 1 s): still longer than the window, so the sweeps hand over
+    batch = stack_logs(noisy_short.slice(0, 0.5), "state_true", "accel")
     kw = {"metric": metric, "costate": costate}
     par = VariationalEstimator(model, VTConfig(window=37, **kw)).estimate_batch(batch)[0]
     seq = VariationalEstimator(model, VTConfig(solver="sequential", **kw)).estimate_batch(batch)

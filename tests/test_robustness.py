@@ -107,36 +107,52 @@ def test_damaged_logs(tmp_path_factory, base_log, kind, estimator, seed, fmt):
     assert {"estimate.npz", "estimate.json", "estimate.png"} <= {p.name for p in run_dir.iterdir()}
 
 
+@pytest.fixture(scope="module")
+def undamaged_runs(tmp_path_factory, base_log):
+    """run(fmt, estimator) -> (task result, run folder) of the undamaged log written as fmt,
+    each estimated once: the csv runs serve both tests below."""
+    root = tmp_path_factory.mktemp("undamaged")
+    done = {}
+
+    def run(fmt, estimator):
+        if (fmt, estimator) not in done:
+            path = root / f"log.{fmt}"
+            if fmt == "npz" and not path.exists():
+                base_log.save(path)
+            elif not path.exists():
+                write_table(base_log, path)
+            run_dir = root / f"run_{fmt}_{estimator}"
+            run_dir.mkdir()
+            done[fmt, estimator] = estimate_task.run(_cfg(path, estimator), run_dir), run_dir
+        return done[fmt, estimator]
+
+    return run
+
+
+UNDAMAGED = pytest.mark.xdist_group("robustness_undamaged")  # one worker shares the csv runs
+
+
 @pytest.mark.slow
+@UNDAMAGED
 @pytest.mark.parametrize("estimator", ["vt", "ekf"])
-def test_csv_and_parquet_give_the_npz_estimate(tmp_path, base_log, estimator):
+def test_csv_and_parquet_give_the_npz_estimate(undamaged_runs, estimator):
     """Issue 6: the same flight from .npz, .csv and .parquet gives the same estimate (1e-9).
     The VT reads the measured state here (tables carry no truth state)."""
     walls = {}
     for fmt in ("npz", "csv", "parquet"):
-        path = tmp_path / f"log.{fmt}"
-        if fmt == "npz":
-            base_log.save(path)
-        else:
-            write_table(base_log, path)
-        run_dir = tmp_path / f"run_{fmt}"
-        run_dir.mkdir()
-        estimate_task.run(_cfg(path, estimator), run_dir)
+        run_dir = undamaged_runs(fmt, estimator)[1]
         walls[fmt] = np.load(run_dir / "estimate.npz")["wind"]
     assert np.abs(walls["csv"] - walls["npz"]).max() < 1e-9
     assert np.abs(walls["parquet"] - walls["npz"]).max() < 1e-9
 
 
-def test_undamaged_log_is_estimated(tmp_path, base_log):
+@UNDAMAGED
+def test_undamaged_log_is_estimated(undamaged_runs):
     """The "none" corruption always runs, whatever hypothesis draws: both estimators finish,
     and the VT obeys its rate bound |dw/dt| <= a_MAX from w(0) = 0."""
-    path = tmp_path / "log.csv"
-    write_table(base_log, path)
     results = {}
     for estimator in ("vt", "ekf"):
-        run_dir = tmp_path / estimator
-        run_dir.mkdir()
-        results[estimator] = estimate_task.run(_cfg(path, estimator), run_dir)
+        results[estimator] = undamaged_runs("csv", estimator)[0]
         assert np.isfinite(results[estimator]["rmse_mps"]).all()
         assert results[estimator]["score_window_s"][0] == 0.0
     vt = np.array(results["vt"]["mean_est_mps"])

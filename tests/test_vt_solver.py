@@ -43,6 +43,7 @@ def sequential(model, gappy):
     return out
 
 
+@pytest.mark.xdist_group("vt_solver_sequential")  # one worker builds the `sequential` reference
 @pytest.mark.parametrize("metric", ["gradient", "gauss_newton"])
 @pytest.mark.parametrize("window", [7, 37, 400])
 def test_parallel_equals_sequential_through_a_dropout(model, gappy, sequential, metric, window):
