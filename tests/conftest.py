@@ -1,17 +1,38 @@
-"""Suite-wide collection order: the files with long tests first.
+"""Suite-wide collection order: the files with long tests first, the longest of them first.
 
 `make test` runs on two xdist workers and its wall time is the slower worker's.  A minute-long
 end-to-end test picked up last leaves the other core idle for that minute; started first, the
 short tests fill in around it (longest-processing-time-first scheduling).  The `slow` mark names
-the long end-to-end tests.  Whole files move, in their collection order, and inside a file the
-order is kept, so a module-scoped fixture is built no more often than before; the order is the
-same in every worker (xdist requires that).
+the long end-to-end tests; LONGEST_FIRST names the files whose single tests run longest (the
+durations of a `make test`, slowest first), which start before the other slow files.  Whole
+files move, in their collection order, and inside a file the order is kept, so a module-scoped
+fixture is built no more often than before; the order is the same in every worker (xdist
+requires that).  Under `--dist loadgroup` the xdist_group units holding several tests are
+handed out before the single tests, whatever this order.
 """
 
 from __future__ import annotations
 
+# measured at 3300d64 + the test speed-ups (2 workers): pipeline ~90 CPU-s, the two-point
+# sweeps ~40-70, the width sweep ~60, the reduced envelope ~35, the wheel and user-case runs ~25
+LONGEST_FIRST = (
+    "test_user_vehicle.py",
+    "test_sweeps.py",
+    "test_width_sweep.py",
+    "test_envelope.py",
+    "test_packaging.py",
+    "test_tuning.py",
+)
+
+
+def _rank(item, heavy) -> int:
+    """0, 1, ... for the LONGEST_FIRST files, then the other slow files, then the rest."""
+    if item.path.name in LONGEST_FIRST:
+        return LONGEST_FIRST.index(item.path.name)
+    return len(LONGEST_FIRST) + (item.path not in heavy)
+
 
 def pytest_collection_modifyitems(session, config, items):
-    """Stable sort: the test files holding a `slow`-marked test before the others."""
+    """Stable sort: the LONGEST_FIRST files, the other files holding a `slow` test, the rest."""
     heavy = {item.path for item in items if item.get_closest_marker("slow") is not None}
-    items.sort(key=lambda item: item.path not in heavy)
+    items.sort(key=lambda item: _rank(item, heavy))
