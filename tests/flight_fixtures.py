@@ -14,10 +14,16 @@ def conf_yaml(rel: str) -> dict:
 
 
 def short_flight(
-    duration: float, wind_block: dict, noise: bool = True, seed: int = 0, speed: float = 30.0
+    duration: float,
+    wind_block: dict,
+    noise: bool = True,
+    seed: int = 0,
+    speed: float = 30.0,
+    plan: list | None = None,
 ):
     """A closed-loop level flight at `speed` [m/s] (30: the paper's), 100 m in `wind_block` (a
-    case's `wind`), logged with the paper's sensor noise or none."""
+    case's `wind`), logged with the paper's sensor noise or none; `plan`: a case's flight plan
+    (then it sets the speed)."""
     sensors = conf_yaml("sensors/paper.yaml")
     if not noise:
         sensors = {k: (0.0 if k != "vt_uses_true_state" else v) for k, v in sensors.items()}
@@ -30,6 +36,8 @@ def short_flight(
         "window_s": [0.0, duration],
         "wind": wind_block,
     }
+    if plan is not None:
+        case["plan"] = plan
     cfg = {
         "vehicle": conf_yaml("vehicle/shrouded_fan.yaml"),
         "controller": conf_yaml("controller/lqr.yaml"),

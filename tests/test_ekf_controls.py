@@ -15,14 +15,13 @@ import copy
 import numpy as np
 import pytest
 import torch
-from flight_fixtures import conf_yaml
+from flight_fixtures import conf_yaml, short_flight
 
 from rotorwind.errors import ConfigError
 from rotorwind.estimation import ekf_model
 from rotorwind.estimation.base import stack_logs
 from rotorwind.estimation.ekf import EKFConfig, KalmanBucyFilter
 from rotorwind.estimation.nn_model import network_model
-from rotorwind.flight.run import Setup, fly
 from rotorwind.flight.sensors import PAPER_STATE_SIGMA
 from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
 from rotorwind.vehicle.dynamics import AnalyticLoads, VehicleModel
@@ -33,30 +32,11 @@ STEADY_WIND = {"mean_mps": [1.0, -0.5, 0.3]}  # m/s, NED, no turbulence: the win
 
 def _plan_flight(noise: bool):
     """4 s: 30 m/s, a deceleration to 27 m/s over 1-2.5 s (two corners), steady wind."""
-    sensors = conf_yaml("sensors/paper.yaml")
-    if not noise:
-        sensors = {k: (0.0 if k != "vt_uses_true_state" else v) for k, v in sensors.items()}
     plan = [
         {"t_s": t, "speed_mps": v, "heading_deg": 0.0, "climb_mps": 0.0}
         for t, v in ((0.0, 30.0), (1.0, 30.0), (2.5, 27.0))
     ]
-    case = {
-        "name": "controls_test",
-        "duration_s": 4.0,
-        "altitude_m": 100.0,
-        "seed": 3,
-        "window_s": [0.0, None],
-        "wind": copy.deepcopy(STEADY_WIND),
-        "plan": plan,
-    }
-    cfg = {
-        "vehicle": conf_yaml("vehicle/shrouded_fan.yaml"),
-        "controller": conf_yaml("controller/lqr.yaml"),
-        "sim": conf_yaml("sim/default.yaml"),
-        "sensors": sensors,
-        "case": case,
-    }
-    return fly(Setup.from_config(cfg), progress=False).log
+    return short_flight(4.0, copy.deepcopy(STEADY_WIND), noise=noise, seed=3, plan=plan)
 
 
 @pytest.fixture(scope="module")
