@@ -1,6 +1,9 @@
 """Two-point versions of the claim sweeps and the Monte Carlo, through the real experiment
 configs, Hydra's multirun and the joblib launcher, on shortened flights: each command must
-leave its jobs' results and the summary (figure, JSON, markdown table) in its sweep folder."""
+leave its jobs' results and the summary (figure, JSON, markdown table) in its sweep folder.
+The two claim sweeps run their jobs in the command's own process (Hydra's basic launcher: the
+experiments' joblib launcher starts a torch-importing process per job); the Monte Carlo
+keeps the joblib launcher, so that path is run too."""
 
 from __future__ import annotations
 
@@ -16,6 +19,7 @@ from rotorwind.experiments.claims import amax_table, refresh_table
 # n_jobs=1: each job runs its cases in its own process (the launcher's jobs are the parallel
 # level here); evaluate's default of 2 would start two more torch-importing workers per job.
 SHORT = ["duration_s=2.0", "coefficients=analytic", "n_jobs=1"]
+IN_PROCESS = ["hydra/launcher=basic"]  # the jobs one after the other in the command's process
 
 
 def _multirun(tmp_path, *overrides):
@@ -27,7 +31,7 @@ def _multirun(tmp_path, *overrides):
 
 @pytest.mark.slow
 def test_amax_sweep_two_points(tmp_path):
-    out = _multirun(tmp_path, "+experiment=amax_sweep", "vt.a_max_mps2=0.3,3.0")
+    out = _multirun(tmp_path, "+experiment=amax_sweep", "vt.a_max_mps2=0.3,3.0", *IN_PROCESS)
     rows = json.loads((out / "amax.json").read_text())
     assert [r["a_max_mps2"] for r in rows] == [0.3, 3.0]
     assert (out / "amax.png").stat().st_size > 0
@@ -39,7 +43,11 @@ def test_amax_sweep_two_points(tmp_path):
 @pytest.mark.slow
 def test_refresh_sweep_two_points(tmp_path):
     out = _multirun(
-        tmp_path, "+experiment=refresh_sweep", "ekf.refresh_threshold=0.02,0.5", "cases=[case3]"
+        tmp_path,
+        "+experiment=refresh_sweep",
+        "ekf.refresh_threshold=0.02,0.5",
+        "cases=[case3]",
+        *IN_PROCESS,
     )
     rows = json.loads((out / "refresh.json").read_text())
     assert [r["refresh_threshold"] for r in rows] == [0.02, 0.5]
