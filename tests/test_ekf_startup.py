@@ -90,7 +90,9 @@ def noisy():
 
 
 def test_both_solvers_agree_through_the_startup(model, noisy):
-    batch = stack_logs(noisy, "state", "state")
+    # the first 1.5 s (was 2.5 s): the start-up ends at 0.78 s, steady refreshes follow it
+    log = noisy.slice(0.0, 1.5)
+    batch = stack_logs(log, "state", "state")
     out = []
     for solver in ("sequential", "parallel"):
         cfg = EKFConfig(
@@ -109,7 +111,7 @@ def test_both_solvers_agree_through_the_startup(model, noisy):
     # sd is within 5 % of the steady design's, which the first steady gain then replaces
     var = seq.extra["wind_var"]
     assert var[0] == pytest.approx([SIGMA_W0**2] * 3)
-    i = int(np.searchsorted(noisy.t, end))
+    i = int(np.searchsorted(log.t, end))
     assert np.sqrt(var[i] / var[i + 1]) == pytest.approx(1.0, abs=0.1)
     assert (var[i] < 0.25 * var[0]).all()
 
