@@ -215,6 +215,10 @@ def test_two_width_sweep_end_to_end(tmp_path):
         *TINY_TRAIN,
         "model.hidden=[4,4],[8,8]",
         "logger=csv",
+        # the two jobs in this command's process (the experiment's joblib launcher would start
+        # a torch-importing process per job; the composed-config test above holds its settings,
+        # and tests/test_sweeps.py's Monte Carlo runs that launcher)
+        "hydra/launcher=basic",
         f"hydra.sweep.dir={sweep}",
     )
     assert out.returncode == 0, out.stderr[-3000:]
