@@ -13,15 +13,18 @@ handed out before the single tests, whatever this order.
 
 from __future__ import annotations
 
-# measured at 3300d64 + the test speed-ups (2 workers): pipeline ~90 CPU-s, the two-point
-# sweeps ~40-70, the width sweep ~60, the reduced envelope ~35, the wheel and user-case runs ~25
+# the longest single tests of `make test` on 2 (nearly idle) workers at 10c4af8
+# (seconds): vehicle pipeline 54, damaged logs 45, submitit sweep 42, amax and Monte Carlo
+# sweeps 37 / 36, evaluate end to end 37, wheel and user case 32 / 29, two widths 31, envelope 28
 LONGEST_FIRST = (
     "test_user_vehicle.py",
+    "test_robustness.py",
+    "test_cluster_path.py",
     "test_sweeps.py",
+    "test_evaluation.py",
+    "test_packaging.py",
     "test_width_sweep.py",
     "test_envelope.py",
-    "test_packaging.py",
-    "test_tuning.py",
 )
 
 
