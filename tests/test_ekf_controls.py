@@ -30,13 +30,14 @@ from rotorwind.vehicle.params import default_vehicle
 STEADY_WIND = {"mean_mps": [1.0, -0.5, 0.3]}  # m/s, NED, no turbulence: the wind is exact
 
 
-def _plan_flight(noise: bool):
-    """4 s: 30 m/s, a deceleration to 27 m/s over 1-2.5 s (two corners), steady wind."""
+def _plan_flight(noise: bool, duration: float = 4.0):
+    """30 m/s, a deceleration to 27 m/s over 1-2.5 s (two corners, each blended over +-0.5 s),
+    steady wind; `duration` [s]."""
     plan = [
         {"t_s": t, "speed_mps": v, "heading_deg": 0.0, "climb_mps": 0.0}
         for t, v in ((0.0, 30.0), (1.0, 30.0), (2.5, 27.0))
     ]
-    return short_flight(4.0, copy.deepcopy(STEADY_WIND), noise=noise, seed=3, plan=plan)
+    return short_flight(duration, copy.deepcopy(STEADY_WIND), noise=noise, seed=3, plan=plan)
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +95,7 @@ def test_linear_controls_follow_the_closed_loop(calm_plan):
 
 
 def test_solvers_agree_with_linear_controls_and_scaled_process_noise():
-    log = _plan_flight(noise=True)
+    log = _plan_flight(noise=True, duration=1.6)  # through the first corner's blend (0.5-1.5 s)
     params = default_vehicle()
     model = network_model(params, AnalyticCoefficientSet(params))
     batch = stack_logs([log], "state", "state")
@@ -106,13 +107,15 @@ def test_solvers_agree_with_linear_controls_and_scaled_process_noise():
             control_interpolation="linear",
             wind_process_exponent=1.0,
             wind_process_sigma=0.0554,
-            refresh_noise_floor=0.0,
-            initial_wind_sigma=0.25,
+            refresh_noise_floor=0.0,  # the paper's rule: a refresh every few noisy samples
         )
         (est,) = KalmanBucyFilter(model, cfg).estimate_batch(batch)
         out.append(est.wind)
+        refreshes = est.diagnostics["refreshes"]
     # measured 3.9e-13 m/s on a 12 s envelope flight
     np.testing.assert_allclose(out[0], out[1], atol=1e-9, rtol=0)
+    # every refresh redesigns q(V) at its own airspeed (measured 140 refreshes in 1.6 s)
+    assert refreshes >= 50
 
 
 def test_wind_intensity_closed_form():
