@@ -82,7 +82,9 @@ def psd_figure(psd: dict, path: Path, title: str = "") -> Path:
         ax[i].loglog(f[1:], psd["est"][1:, i], "C0", lw=1.2, label="estimate")
         ax[i].set_title(name)
         ax[i].set_xlabel("f [Hz]")
-        ax[i].grid(alpha=0.3, which="both")
+        # major decades only: log axes' minor ticks and grid cost ~1 s per figure in layout
+        ax[i].grid(alpha=0.3)
+        ax[i].minorticks_off()
     ax[0].set_ylabel("PSD [m²/s²/Hz]")
     ax[0].legend(fontsize=8)
     if title:
