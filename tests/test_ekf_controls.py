@@ -60,6 +60,20 @@ def test_stage_controls_closed_forms():
         )
 
 
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("wind_process_speed_exponent", -1.0),
+        ("wind_process_ref_speed_mps", 0.0),
+        ("wind_process_min_speed_mps", -5.0),
+        ("wind_process_ref_speed_mps", "fast"),
+    ],
+)
+def test_speed_scaling_keys_refused(key, value):
+    with pytest.raises(ConfigError, match=f"estimator.{key}"):
+        EKFConfig.from_config({**conf_yaml("estimator/ekf.yaml"), key: value}, PAPER_STATE_SIGMA)
+
+
 def _one_step_errors(log, mode):
     """Per sample, |RK4 step of the simulator's model from x_n - x_n+1| over u v w p q r."""
     params = default_vehicle()
