@@ -84,8 +84,9 @@ def test_parallel_equals_sequential_through_dropout(model, noisy):
 
 
 def test_long_dropout_steps_on_sequentially(model, noisy):
-    """With no measurement for 2.5 s the prediction runs far from any linearisation; the
-    solver then takes sequential steps where the sweeps stall, with the same result.
+    """With no measurement for the last 1.5 s (0.5-2 s) the prediction runs far from any
+    linearisation; the solver then takes sequential steps where the sweeps stall, with the
+    same result.
 
     Out there the Riccati problem is stiff (closed-loop eigenvalues down to -4e3 s^-1) and
     scipy's solution leaves a residual that a Newton step moves P by 1e-4 (relative): the
