@@ -185,6 +185,10 @@ def test_terms_at_zero_sideslip_are_bit_identical_to_the_body_axis_terms(params,
     # hover without a horizontal flow: aero.flow gives (0, 0); the body-axis terms are kept
     a2, b2 = sched.terms(V, alpha, x, rows, (zero, zero))
     assert torch.equal(a0, a2) and torch.equal(b0, b2)
+    # below aero.flow's 1e-6 m/s regulariser (c, s) is shorter than 1 but not zero: still the
+    # body-axis terms, never a scaled copy of them (c = 0.45 along the flow, |v_h| = eps / 2)
+    a3, b3 = sched.terms(V, alpha, x, rows, (0.447 * one, zero))
+    assert torch.equal(a0, a3) and torch.equal(b0, b3)
 
 
 def test_loads_at_zero_sideslip_equal_the_body_fixed_model(params, shipped):

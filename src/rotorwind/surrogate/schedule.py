@@ -501,7 +501,12 @@ def _derivative_entries(table: ScheduleTable):
 def _direction(c, s):
     """(cos, sin) of beta_h, with (1, 0) where the horizontal flow is ~0 (`aero.flow` gives
     (0, 0) there): hover without a flow direction keeps the body-axis terms."""
-    return c + (c * c + s * s < 0.5).to(c.dtype), s  # (1, 0) at zero flow; no torch.where
+    # `flow` regularises |v_h| by 1e-6 m/s, so below it (c, s) shrinks smoothly to (0, 0):
+    # the whole sub-threshold region takes (1, 0) (a blend, not torch.where: fewer ops; adding
+    # the mask to c alone would scale the terms by up to 1.7 there instead of rotating them)
+    none = (c * c + s * s < 0.5).to(c.dtype)
+    keep = 1.0 - none
+    return c * keep + none, s * keep
 
 
 def wind_frame_inputs(x: torch.Tensor, c, s) -> torch.Tensor:
