@@ -24,6 +24,21 @@ def get(cfg: Mapping, key: str, prefix: str = "") -> Any:
     return cfg[key]
 
 
+_REQUIRED = object()
+
+
+def choice(cfg: Mapping, key: str, allowed, prefix: str = "", default=_REQUIRED) -> str:
+    """cfg[key] as a string, one of `allowed` (a missing key: `default`, or an error without
+    one); ConfigError names the key."""
+    if default is not _REQUIRED and isinstance(cfg, Mapping) and key not in cfg:
+        value = str(default)
+    else:
+        value = str(get(cfg, key, prefix))
+    if value not in allowed:
+        raise ConfigError(f"{prefix}{key}", f"unknown {value!r}; one of {tuple(allowed)}")
+    return value
+
+
 def check_number(
     name: str, value: Any, lo: float | None = None, hi: float | None = None, strict_lo=False
 ) -> float:

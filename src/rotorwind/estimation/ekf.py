@@ -105,25 +105,12 @@ class EKFConfig:
         """Validated EKFConfig from the estimator block (sigmas in SI units: m, rad, m/s, rad/s;
         times in s); ConfigError names a bad key."""
         cfg = config.to_plain(cfg)
-        wm = str(config.get(cfg, "wind_model", prefix))
-        if wm not in WIND_MODELS:
-            raise ConfigError(prefix + "wind_model", f"unknown {wm!r}; one of {WIND_MODELS}")
-        intensity = str(config.get(cfg, "measurement_intensity", prefix))
-        if intensity not in INTENSITIES:
-            raise ConfigError(
-                prefix + "measurement_intensity", f"unknown {intensity!r}; one of {INTENSITIES}"
-            )
-        jac = str(config.get(cfg, "jacobian", prefix))
-        if jac not in JACOBIANS:
-            raise ConfigError(prefix + "jacobian", f"unknown {jac!r}; one of {JACOBIANS}")
-        solver = str(config.get(cfg, "solver", prefix))
-        if solver not in SOLVERS:
-            raise ConfigError(prefix + "solver", f"unknown solver {solver!r}; one of {SOLVERS}")
+        wm = config.choice(cfg, "wind_model", WIND_MODELS, prefix)
         return cls(
             state_sigma=tuple(float(s) for s in state_sigma),
             turbulence_sigma=config.vector(cfg, "turbulence_sigma_mps", 3, prefix, lo=0.0),
             wind_model=wm,
-            control_interpolation=_choice(
+            control_interpolation=config.choice(
                 cfg, "control_interpolation", ekf_model.CONTROL_INTERPOLATIONS, prefix
             ),
             wind_process_sigma=config.positive(cfg, "wind_process_sigma", prefix),
@@ -137,22 +124,15 @@ class EKFConfig:
             refresh_threshold=config.positive(cfg, "refresh_threshold", prefix),
             rate_ref_factor=config.positive(cfg, "rate_ref_factor", prefix),
             refresh_noise_floor=config.number(cfg, "refresh_noise_floor", prefix, lo=0.0),
-            jacobian=jac,
-            measurement_intensity=intensity,
-            initial_state=_choice(cfg, "initial_state", ("truth", "measurement"), prefix),
+            jacobian=config.choice(cfg, "jacobian", JACOBIANS, prefix),
+            measurement_intensity=config.choice(cfg, "measurement_intensity", INTENSITIES, prefix),
+            initial_state=config.choice(cfg, "initial_state", ("truth", "measurement"), prefix),
             initial_wind_sigma=config.number(cfg, "initial_wind_sigma_mps", prefix, lo=0.0),
-            solver=solver,
+            solver=config.choice(cfg, "solver", SOLVERS, prefix),
             window=int(config.number(cfg, "window_samples", prefix, lo=1)),
             tol=config.positive(cfg, "tol", prefix),
             max_sweeps=int(config.number(cfg, "max_sweeps", prefix, lo=1)),
         )
-
-
-def _choice(cfg, key, allowed, prefix):
-    value = str(config.get(cfg, key, prefix))
-    if value not in allowed:
-        raise ConfigError(prefix + key, f"unknown {value!r}; one of {allowed}")
-    return value
 
 
 class KalmanBucyFilter:

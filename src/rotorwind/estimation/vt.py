@@ -40,7 +40,7 @@ import numpy as np
 import torch
 
 from .. import config
-from ..errors import ConfigError, RotorwindError
+from ..errors import RotorwindError
 from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian, with_float32_networks
@@ -85,15 +85,9 @@ class VTConfig:
         """Validated VTConfig from the estimator block (a_MAX [m/s^2], times [s]); ConfigError names
         a bad key."""
         cfg = config.to_plain(cfg)
-        costate = str(config.get(cfg, "costate", prefix))
-        if costate not in COSTATES:
-            raise ConfigError(prefix + "costate", f"unknown form {costate!r}; one of {COSTATES}")
-        solver = str(config.get(cfg, "solver", prefix))
-        if solver not in SOLVERS:
-            raise ConfigError(prefix + "solver", f"unknown solver {solver!r}; one of {SOLVERS}")
-        metric = str(cfg.get("metric", cls.metric))
-        if metric not in METRICS:
-            raise ConfigError(prefix + "metric", f"unknown metric {metric!r}; one of {METRICS}")
+        costate = config.choice(cfg, "costate", COSTATES, prefix)
+        solver = config.choice(cfg, "solver", SOLVERS, prefix)
+        metric = config.choice(cfg, "metric", METRICS, prefix, default=cls.metric)
         return cls(
             metric=metric,
             gauss_newton_gain=config.positive(cfg, "gauss_newton_gain", prefix)
@@ -112,9 +106,17 @@ class VTConfig:
             tol=config.positive(cfg, "tol_mps", prefix),
             use_true_state=bool(config.get(cfg, "use_true_state", prefix)),
             # what the VT does on a log without the true state it is set to read
-            missing_true_state=_choice(cfg, "missing_true_state", MISSING_TRUE_STATE, prefix),
+            missing_true_state=config.choice(
+                cfg, "missing_true_state", MISSING_TRUE_STATE, prefix, cls.missing_true_state
+            ),
             # the networks' float type in the sequential (batched) solver
-            batch_network_dtype=_choice(cfg, "batch_network_dtype", BATCH_NETWORK_DTYPES, prefix),
+            batch_network_dtype=config.choice(
+                cfg,
+                "batch_network_dtype",
+                BATCH_NETWORK_DTYPES,
+                prefix,
+                VTConfig.batch_network_dtype,
+            ),
         )
 
     def recursion(self, dt: float) -> tuple[float, float]:
@@ -124,14 +126,6 @@ class VTConfig:
         if self.costate == "leaky":
             return math.exp(-dt / self.leak_time), dt
         return 0.0, self.algebraic_gain
-
-
-def _choice(cfg: dict, key: str, allowed, prefix: str) -> str:
-    """cfg[key] (the VTConfig default when absent), one of `allowed`, else a ConfigError."""
-    value = str(cfg.get(key, getattr(VTConfig, key)))
-    if value not in allowed:
-        raise ConfigError(prefix + key, f"unknown {value!r}; one of {allowed}")
-    return value
 
 
 def _same_flights(v: torch.Tensor) -> bool:
