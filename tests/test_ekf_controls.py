@@ -159,3 +159,11 @@ def test_design_airspeed():
     # a 3 m/s tailwind along the body x axis; a 2 m/s downdraft seen in pitched body axes
     rel = np.array([30.0 + 2.0 * np.sin(0.2), 0.0, -2.0 * np.cos(0.2)])
     np.testing.assert_allclose(V, [27.0, np.linalg.norm(rel)], rtol=1e-14)
+    # the filter's design speed: that airspeed where q depends on it, V_ref (q = sigma_w^2)
+    # where it does not (exponent 0: nothing to compute at every gain design)
+    params = default_vehicle()
+    model = network_model(params, AnalyticCoefficientSet(params))
+    scaled = EKFConfig(state_sigma=PAPER_STATE_SIGMA, wind_process_exponent=1.0)
+    np.testing.assert_array_equal(KalmanBucyFilter(model, scaled).design_speed(x, w), V)
+    paper = KalmanBucyFilter(model, EKFConfig(state_sigma=PAPER_STATE_SIGMA))
+    np.testing.assert_array_equal(paper.design_speed(x, w), [30.0, 30.0])

@@ -177,6 +177,13 @@ class KalmanBucyFilter:
         """A_a (..., 15, 15) of the state augmented with the wind, for A (..., 12, 12)."""
         return ekf_model.augmented(A, H, self.wind_decay)
 
+    def design_speed(self, x, w) -> np.ndarray:
+        """Airspeed [m/s] (...,) at design states x (..., 12) and winds w (..., 3) for q(V); not
+        computed when q does not depend on it (exponent 0, the shipped filter)."""
+        if self.cfg.wind_process_exponent == 0:
+            return np.full(np.shape(x)[:-1], self.cfg.wind_process_ref_speed)
+        return ekf_model.airspeed(x, w)
+
     def process_noise(self, H: np.ndarray, speed) -> np.ndarray:
         """Q_a (..., 15, 15) = blockdiag(H V H^T + Q_x, q(V) I) for H (..., 12, 3) at the
         design airspeed(s) `speed` (...,) [m/s]."""
@@ -192,7 +199,7 @@ class KalmanBucyFilter:
             return [Startup([], [], 0) for _ in range(B)]
         w0 = torch.zeros(B, 3, dtype=torch.float64)
         A, H = self._jacobians_many(x0, u0, w0)
-        speed = ekf_model.airspeed(x0, w0)
+        speed = self.design_speed(x0, w0)
         Aa, Q = self.augmented(A, H), self.process_noise(H, speed)
         P_inf = np.stack([self.gain(A[e], H[e], speed[e])[1] for e in range(B)])
         P0 = np.zeros((B, 15, 15))

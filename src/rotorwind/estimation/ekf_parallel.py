@@ -105,7 +105,7 @@ class _Relaxation(WindowRelaxation):
         w = torch.from_numpy(np.ascontiguousarray(states[:, 12:]))
         u = torch.from_numpy(np.ascontiguousarray(controls))
         (A, H), masks = self.tap.call(flt._jacobians_many, x, u, w)
-        speed = ekf_model.airspeed(x, w)
+        speed = flt.design_speed(x, w)
         Aa, Q = flt.augmented(A, H), flt.process_noise(H, speed)
         E = len(states)
         P = np.zeros((E, 15, 15))

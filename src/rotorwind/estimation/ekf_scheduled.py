@@ -54,7 +54,6 @@ import torch
 from ..errors import RotorwindError, TrimError
 from ..gcpause import without_gc
 from ..vehicle.trim import trim_level
-from . import ekf_model
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .ekf import EKFConfig, KalmanBucyFilter
 from .ekf_gain_table import (
@@ -175,7 +174,7 @@ class ScheduledKalmanFilter(KalmanBucyFilter):
         lin = self.linearisations()
         A, H = lin["A"], lin["H"]
         nV, nh = A.shape[:2]
-        speed = ekf_model.airspeed(lin["state"], np.zeros((nV, nh, 3)))  # the trims' (zero wind)
+        speed = self.design_speed(lin["state"], np.zeros((nV, nh, 3)))  # the trims' (zero wind)
         K, pww = np.zeros((nV, nh, 15, 12)), np.zeros((nV, nh, 3))
         for i in range(nV):
             for j in range(nh):

@@ -35,7 +35,7 @@ def sequential(flt, b: Batch, z, u, scales, starts):
 
     def refresh(i, n):
         A, H = flt._jacobians(xe[i], u[i, n], we[i])
-        Ki, P = flt.gain(A, H, float(ekf_model.airspeed(xe[i], we[i])))
+        Ki, P = flt.gain(A, H, float(flt.design_speed(xe[i], we[i])))
         K[i] = torch.from_numpy(Ki)
         Pww[i] = P[12:, 12:]
         lin_pt[i] = np.concatenate([xe[i, :9].numpy(), we[i].numpy()])
