@@ -126,6 +126,8 @@ def test_solvers_agree_with_linear_controls_and_scaled_process_noise():
         (est,) = KalmanBucyFilter(model, cfg).estimate_batch(batch)
         out.append(est.wind)
         refreshes = est.diagnostics["refreshes"]
+        # its P is not a calibrated error bar (README): estimate.json says so
+        assert est.diagnostics["error_bar"].startswith("none")
     # measured 3.9e-13 m/s on a 12 s envelope flight
     np.testing.assert_allclose(out[0], out[1], atol=1e-9, rtol=0)
     # every refresh redesigns q(V) at its own airspeed (measured 140 refreshes in 1.6 s)

@@ -236,6 +236,8 @@ class KalmanBucyFilter:
                 "refreshes": int(refreshes[i]),
                 "innovation_rms": float(np.sqrt(np.mean(innov[i] ** 2))),
                 "startup_end_s": _startup_end(starts[i], b.t),
+                # said in estimate.json so that extra_wind_var is not read as one (README)
+                "error_bar": "none: extra_wind_var is the filter's own P, not calibrated",
             }
             for i in range(len(wind))
         ]
