@@ -44,6 +44,7 @@ from ..errors import RotorwindError
 from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian, with_float32_networks
+from .vt_kernel import NetworkKernel, add_counts
 
 COSTATES = ("literal", "leaky", "algebraic")
 # Sweeps after which a window sample's linearisation is taken afresh at its trajectory (the
@@ -61,6 +62,7 @@ METRICS = ("gradient", "gauss_newton")
 SOLVERS = ("sequential", "parallel", "auto")
 MISSING_TRUE_STATE = ("measured", "error")
 BATCH_NETWORK_DTYPES = ("float64", "float32")
+BATCH_KERNELS = ("auto", "torch")
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,7 @@ class VTConfig:
     metric: str = "gauss_newton"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
     gauss_newton_gain: float = 20.0  # 1/(m s), kappa in lam' = kappa K^-1 G; assumed
     batch_network_dtype: str = "float64"  # the sequential (batched) solver's networks
+    batch_kernel: str = "auto"  # the sequential solver's model: compiled where it can be
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
@@ -116,6 +119,10 @@ class VTConfig:
                 BATCH_NETWORK_DTYPES,
                 prefix,
                 VTConfig.batch_network_dtype,
+            ),
+            # auto: the compiled model (`vt_kernel`) where it reproduces the network model
+            batch_kernel=config.choice(
+                cfg, "batch_kernel", BATCH_KERNELS, prefix, VTConfig.batch_kernel
             ),
         )
 
@@ -313,7 +320,38 @@ class VariationalEstimator:
         return (self.cfg.gauss_newton_gain * (P @ M)).numpy()
 
     # -- solvers -------------------------------------------------------------------------------
+    def _kernel(self):
+        """The compiled model of the sequential solver (`vt_kernel.NetworkKernel`), or None:
+        `batch_kernel: torch`, a model it does not reproduce, or numba missing."""
+        if self.cfg.batch_kernel == "torch":
+            return None
+        return NetworkKernel.for_model(self.model)
+
+    def _sequential_kernel(self, kernel, b: Batch, x, u, z):
+        """`_sequential` through the compiled model: the same recursion, the networks in
+        float64 whatever `batch_network_dtype` (that option is the torch path's)."""
+        B, N = b.valid.shape
+        rho, beta = self.cfg.recursion(b.dt)
+        gauss_newton = self.cfg.metric == "gauss_newton"
+        xs, us, zs = (v.detach().numpy() for v in (x, u, z))
+        shared, evals, pre_counts = None, B * N, np.zeros(3, dtype=np.int64)
+        if gauss_newton and B > 1 and _same_flights(x) and _same_flights(u):
+            # copies of one flight's state: the data-only metric once for all (as the torch path)
+            shared, pre_counts = kernel.preconditioner(xs[0], us[0], self.r_inv)
+            evals += N
+        elif gauss_newton:
+            evals += B * N
+        coef = (rho, beta, b.dt, self.cfg.a_max, self.cfg.gauss_newton_gain, self.r_inv)
+        out, resid, counts = kernel.sequential(
+            xs, us, zs, b.valid.numpy(), shared, gauss_newton, coef
+        )
+        add_counts(getattr(self.model.loads, "envelope", None), evals, counts + pre_counts)
+        return out, np.linalg.norm(resid, axis=-1), {"sweeps": N, "kernel": "numba"}
+
     def _sequential(self, b: Batch, x, u, z):
+        kernel = self._kernel()
+        if kernel is not None:
+            return self._sequential_kernel(kernel, b, x, u, z)
         B, N = b.valid.shape
         rho, beta = self.cfg.recursion(b.dt)
         lam = np.zeros((B, 3))

@@ -1,0 +1,155 @@
+"""The compiled network accelerometer model of the batched VT (`estimation/vt_kernel.py`,
+issue 14): its g and wind Jacobian are autograd's through the torch model, its tanh is
+numpy's, and the batched VT through it is the torch sequential solver's, dropouts, both
+metrics, shared and per-flight metric passes and the out-of-box counts included."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+from flight_fixtures import conf_yaml, short_flight
+
+from rotorwind.errors import ConfigError
+from rotorwind.estimation.base import stack_logs
+from rotorwind.estimation.nn_model import network_model, wind_jacobian
+from rotorwind.estimation.vt import VariationalEstimator, VTConfig
+from rotorwind.estimation.vt_kernel import NetworkKernel, tanh_inplace
+from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
+from rotorwind.surrogate.export import load_coefficient_set
+from rotorwind.vehicle.params import default_vehicle
+
+pytest.importorskip("numba")  # a dependency (pyproject); the VT falls back without it
+
+
+@pytest.fixture(scope="module")
+def model():
+    params = default_vehicle()
+    return network_model(params, load_coefficient_set(None, params))
+
+
+def _states(n: int, seed: int = 0):
+    """n states over the envelope: 0-45 m/s in any direction (hover and steep descent
+    included), attitudes to +-0.5 rad, rates, controls near trim, winds to +-5 m/s."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n, 12))
+    speed = rng.uniform(0.0, 45.0, n)
+    direction = rng.normal(size=(n, 3))
+    direction[: n // 4, 2] *= 4.0  # a quarter mostly vertical (climb, descent)
+    x[:, :3] = speed[:, None] * direction / np.linalg.norm(direction, axis=1, keepdims=True)
+    x[:, 3:6] = rng.uniform(-0.5, 0.5, (n, 3))
+    x[:, 6:9] = rng.normal(0.0, 0.3, (n, 3))
+    u = np.array([0.0, 0.02, 0.2, 0.0]) + rng.normal(0.0, 0.03, (n, 4))
+    w = rng.uniform(-5.0, 5.0, (n, 3))
+    x[-1, :3], w[-1] = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)  # no flow at all: _direction's guard
+    return x, u, w
+
+
+def test_tanh_equals_numpy():
+    x = np.concatenate([np.linspace(-30, 30, 20001), np.logspace(-12, 1.5, 2000)])
+    x = np.concatenate([x, -x])
+    got = x.copy()
+    tanh_inplace(got)
+    ref = np.tanh(x)
+    # measured 2.2e-16 relative (Cephes' rational and exp forms)
+    assert np.max(np.abs(got - ref) / np.maximum(np.abs(ref), 1e-300)) < 1e-15
+
+
+def test_force_and_jacobian_equal_autograd(model):
+    x, u, w = _states(400)
+    kernel = NetworkKernel.for_model(model)
+    g, J, counts = kernel.jacobian(x, u, w)
+    gt, Jt = wind_jacobian(model, *(torch.from_numpy(a) for a in (x, u, w)))
+    # relative to each sample's scale: at zero flow (the last sample) J is ~3e4 1/s (the
+    # 1e-6 m/s regularisation of |v_h|); measured 1.4e-14 m/s^2 (g) and 1.2e-15 1/s (J) on
+    # 200 samples of a flight's states, 2e-13 relative at zero flow
+    scale = np.maximum(1.0, np.abs(Jt.numpy()).max((1, 2)))
+    assert np.abs(g - gt.detach().numpy()).max() < 1e-11
+    assert (np.abs(J - Jt.numpy()).max((1, 2)) / scale).max() < 1e-11
+    assert np.abs(J).max() > 0.1  # not a vacuous comparison
+    env = copy.copy(model.loads.envelope)
+    env.reset()
+    env.update(*_box_inputs(model, x, u, w))
+    assert counts.tolist() == [env.outside[k] for k in ("alpha", "k", "gamma")]
+    assert counts.sum() > 0  # the sample set leaves the box somewhere
+
+
+def _box_inputs(model, x, u, w):
+    """(alpha, k, gamma) the torch model feeds its networks at these samples."""
+    from rotorwind.vehicle.dynamics import VehicleModel
+
+    seen = {}
+
+    class Spy:
+        force_only = True
+
+        def __call__(self, *a, **kw):
+            loads, aux = model.loads(*a, **kw)
+            seen.update(aux)
+            return loads, aux
+
+    with torch.no_grad():
+        VehicleModel(model.params, Spy()).specific_force(*(torch.from_numpy(v) for v in (x, u, w)))
+    return seen["alpha"], seen["k"], seen["gamma"]
+
+
+def test_kernel_only_for_models_it_reproduces(model):
+    params = default_vehicle()
+    assert NetworkKernel.for_model(network_model(params, AnalyticCoefficientSet(params))) is None
+    assert NetworkKernel.for_model(model) is NetworkKernel.for_model(model)  # memoised
+
+
+@pytest.fixture(scope="module")
+def batch():
+    """Three noisy 0.6 s flights, one with every measurement NaN for 0.2-0.3 s."""
+    winds = ([1.0, 1.0, -1.0], [-2.0, 0.5, 0.0], [0.0, -1.5, 0.5])
+    logs = [short_flight(0.6, {"mean_mps": w}, noise=True, seed=s) for s, w in enumerate(winds)]
+    logs[1] = copy.deepcopy(logs[1])
+    gap = (logs[1].t > 0.2) & (logs[1].t < 0.3)
+    logs[1].accel[gap] = np.nan
+    logs[1].state[gap] = np.nan
+    return stack_logs(logs, "state", "accel")
+
+
+def _vt(model, **kw):
+    cfg = VTConfig.from_config({**conf_yaml("estimator/vt.yaml"), "accel_sigma_mps2": 0.05})
+    return VariationalEstimator(model, VTConfig(**{**cfg.__dict__, "solver": "sequential", **kw}))
+
+
+@pytest.mark.parametrize("metric", ["gauss_newton", "gradient"])
+def test_batched_vt_equals_the_torch_sequential_solver(model, batch, metric):
+    kw = {"metric": metric, "batch_network_dtype": "float64"}
+    fast = _vt(model, **kw).estimate_batch(batch)
+    ref = _vt(model, batch_kernel="torch", **kw).estimate_batch(batch)
+    assert fast[0].diagnostics["kernel"] == "numba" and "kernel" not in ref[0].diagnostics
+    for a, b in zip(fast, ref, strict=True):
+        # measured 2.8e-15 m/s (1000 x 1 s of the bench flight)
+        assert np.abs(a.wind - b.wind).max() < 1e-10
+        assert np.abs(a.wind).max() > 0.05
+        rf, rr = (e.diagnostics["residual_rms_mps2"] for e in (a, b))
+        assert rf == pytest.approx(rr, rel=1e-10)
+        assert a.diagnostics["envelope_outside"] == b.diagnostics["envelope_outside"]
+
+
+def test_copies_on_one_state_share_the_metric_pass(model):
+    """Noisy copies read through their shared true state: one metric pass for all (as the
+    torch path), the same winds as each flight's own."""
+    log = short_flight(0.5, {"mean_mps": [1.0, 1.0, -1.0]}, noise=True, seed=4)
+    copies = [copy.deepcopy(log) for _ in range(3)]
+    rng = np.random.default_rng(1)
+    for c in copies[1:]:
+        c.accel = c.accel + rng.normal(0.0, 0.05, c.accel.shape)
+    shared = _vt(model).estimate_batch(stack_logs(copies, "state_true", "accel"))
+    own = [_vt(model).estimate_batch(stack_logs([c], "state_true", "accel"))[0] for c in copies]
+    for a, b in zip(shared, own, strict=True):
+        assert np.abs(a.wind - b.wind).max() < 1e-9  # one flight alone: the parallel solver
+    assert np.abs(shared[1].wind - shared[0].wind).max() > 1e-4  # the copies differ
+
+
+def test_batch_kernel_key_checked():
+    cfg = conf_yaml("estimator/vt.yaml")
+    assert VTConfig.from_config({**cfg, "accel_sigma_mps2": 0.05}).batch_kernel == "auto"
+    with pytest.raises(ConfigError, match="estimator.batch_kernel"):
+        VTConfig.from_config({**cfg, "accel_sigma_mps2": 0.05, "batch_kernel": "cuda"})
