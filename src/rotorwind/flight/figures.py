@@ -7,9 +7,15 @@ from pathlib import Path
 
 import matplotlib
 
+DPI = 110  # dots per inch of every saved figure
+
 matplotlib.use("Agg")
+# Figures are laid out at the dpi they are saved at: tight_layout's renderer is then the one
+# savefig draws with, and its cached text extents are reused (~20 % of a figure's CPU time).
+matplotlib.rcParams["figure.dpi"] = DPI
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.layout_engine import PlaceHolderLayoutEngine  # noqa: E402
 
 from ..atomic import atomic_write  # noqa: E402
 from .log import FlightLog  # noqa: E402
@@ -18,7 +24,11 @@ from .plan import flown, parse_plan, plan_command  # noqa: E402
 
 def save_figure(fig, path: Path) -> Path:
     """PNG written atomically, figure closed."""
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=110))
+    if isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine):
+        # what tight_layout leaves behind: it makes savefig draw the whole figure once more
+        # (renderer disabled) before the real draw, for nothing (the PNG is byte-identical)
+        fig.set_layout_engine(None)
+    atomic_write(path, lambda fh: fig.savefig(fh, format="png", dpi=DPI))
     plt.close(fig)
     return path
 
