@@ -4,6 +4,7 @@ traceback from deep inside, a NaN estimate or a half-written file."""
 from __future__ import annotations
 
 import copy
+import functools
 
 import numpy as np
 import pytest
@@ -38,11 +39,19 @@ def base_log():
 
 def _cfg(log_path, estimator, *extra):
     """The estimate config for a 0.4 s log: scored from t = 0 (the default 10 s is refused)."""
+    cfg = copy.deepcopy(_composed(estimator, *extra))
+    cfg.log = str(log_path)  # what `log=PATH` gives: estimate.yaml interpolates no ${log}
+    return cfg
+
+
+@functools.cache
+def _composed(estimator, *extra):
+    """Hydra's compose once per estimator (~0.6 CPU-s a call, 25+ calls); `log` set by _cfg."""
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
         return compose(
             "estimate",
             overrides=[
-                f"log={log_path}",
+                "log=placeholder",
                 f"estimator={estimator}",
                 "coefficients=analytic",
                 "sensors.vt_uses_true_state=false",

@@ -10,10 +10,6 @@ import numpy as np
 from ..atomic import write_json
 from ..config import number, to_plain
 from ..errors import ConfigError
-from ..estimation.factory import build_estimator, coefficient_set, estimate
-from ..estimation.figures import wind_figure
-from ..estimation.fit_check import model_fit
-from ..evaluation.consistency import estimate_report
 from ..flight.logio import read_log
 from ..flight.sensors import SensorNoise
 from ..vehicle.params import VehicleParams
@@ -75,6 +71,13 @@ def run(cfg, out_dir: Path) -> dict:
     log = read_log(cfg["log"], estimators=(name,) if name in ("vt", "ekf") else ("vt", "ekf"))
     start = number(cfg, "score_from_s", lo=0.0)
     score_mask(log.t, start)  # refuse before the estimate runs
+    # imported once the log is read: a missing or refused log costs the command ~5 CPU-s less
+    # (the estimators' scipy parts, scipy.stats and matplotlib)
+    from ..estimation.factory import build_estimator, coefficient_set, estimate
+    from ..estimation.figures import wind_figure
+    from ..estimation.fit_check import model_fit
+    from ..evaluation.consistency import estimate_report
+
     vehicle_note = vehicle_mismatch(log, params)
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
     estimator = build_estimator(cfg["estimator"], params, sensors, coefs)
