@@ -28,6 +28,18 @@ LONGEST_FIRST = (
 )
 
 
+def pytest_configure(config):
+    """One torch thread in the processes that run tests, as every script runs
+    (tasks.common.setup_torch): the ops are tiny, and two workers of two threads each on the
+    2-core machine spin against each other (three test files: 96-105 -> 66-89 CPU-s, wall
+    92-109 -> 68-69 s).  The xdist controller runs no test and does not import torch."""
+    if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
+        return
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def _rank(item, heavy) -> int:
     """0, 1, ... for the LONGEST_FIRST files, then the other slow files, then the rest."""
     if item.path.name in LONGEST_FIRST:
