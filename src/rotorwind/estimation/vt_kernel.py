@@ -127,7 +127,9 @@ _LN2_HI, _LN2_LO, _LOG2E = 6.93145751953125e-1, 1.42860682030941723212e-6, 1.442
 
 @_jit_fast
 def tanh_inplace(z):
-    """z <- tanh(z) for a 1-D float64 array (see above)."""
+    """z <- tanh(z) for a 1-D float64 array (see above): both forms computed, one division
+    (with exp(g) = (Q + p) / (Q - p), tanh = (2^n (Q + p) - (Q - p)) / (2^n (Q + p) + (Q - p))),
+    and a select, so that the loop vectorises."""
     p0, p1, p2 = _TP
     q0, q1, q2 = _TQ
     e0, e1, e2 = _EP
@@ -136,63 +138,73 @@ def tanh_inplace(z):
         x = z[j]
         a = min(abs(x), 21.0)
         zz = x * x
-        small = x + x * zz * (((p0 * zz + p1) * zz + p2) / (((zz + q0) * zz + q1) * zz + q2))
         y = 2.0 * a
         n = int(_LOG2E * y + 0.5)
         g = (y - n * _LN2_HI) - n * _LN2_LO
         gg = g * g
         p = g * ((e0 * gg + e1) * gg + e2)
-        ex = (1.0 + 2.0 * (p / ((((f0 * gg + f1) * gg + f2) * gg + f3) - p))) * float(1 << n)
-        big = math.copysign(1.0 - 2.0 / (ex + 1.0), x)
-        z[j] = small if a < 0.625 else big
+        q = ((f0 * gg + f1) * gg + f2) * gg + f3
+        up = (q + p) * float(1 << n)
+        small = a < 0.625
+        num = x * zz * ((p0 * zz + p1) * zz + p2) if small else up - (q - p)
+        den = ((zz + q0) * zz + q1) * zz + q2 if small else up + (q - p)
+        r = num / den
+        z[j] = x + r if small else math.copysign(r, x)
 
 
 @_jit_fast
-def _net(a, b, w0, b0, w1t, b1, w2, c, h1, h2, out):
-    """Folded two-hidden-layer tanh networks (`export._fused`, L of them; w1t layer 2
-    transposed, (L, out, in)) at duals a, b: out[i] (i < 3) the three force columns as duals;
-    h1, h2 (3, L H) scratch (value, d/da, d/db of each layer).  Each network's inputs carry
-    2 directions, chained to the duals' 3 at the end."""
-    L, H = w1t.shape[0], w1t.shape[1]
-    for j in range(L * H):
-        h1[0, j] = a[0] * w0[0, j] + b[0] * w0[1, j] + b0[j]
-    tanh_inplace(h1[0])
-    for j in range(L * H):
-        s = 1.0 - h1[0, j] * h1[0, j]
-        h1[1, j], h1[2, j] = s * w0[0, j], s * w0[1, j]
+def _net_batch(A, Bd, w0, b0, w1, w1t, b1, w2, col, c, H1, H2, G1, out):
+    """Folded two-hidden-layer tanh networks (`export._fused`, L of them, network n writing
+    column col[n] of the three force columns with weights w2[n]) at M samples of input duals
+    A, Bd (M, 4): out (M, 3, 4) the three columns as duals.  Layer by layer over all samples
+    (layer 2 as one BLAS product per network), then one reverse pass per network (its single
+    output) for d/dA and d/dB, chained to the duals' three directions.  w1 (L, in, out), w1t
+    its transpose; H1, H2, G1 (L, M, H) scratch."""
+    L, H = w1.shape[0], w1.shape[1]
+    M = A.shape[0]
+    for m in range(M):
+        for k in range(3):
+            out[m, k, 0], out[m, k, 1], out[m, k, 2], out[m, k, 3] = c[k], 0.0, 0.0, 0.0
     for n in range(L):
+        h1, h2, g1 = H1[n], H2[n], G1[n]
         base = n * H
-        for o in range(H):
-            z0, za, zb = b1[n, o], 0.0, 0.0
+        for m in range(M):
+            a0, b0_ = A[m, 0], Bd[m, 0]
+            for o in range(H):
+                h1[m, o] = a0 * w0[0, base + o] + b0_ * w0[1, base + o] + b0[base + o]
+        tanh_inplace(h1.reshape(M * H))
+        np.dot(h1, w1[n], h2)
+        for m in range(M):
+            for o in range(H):
+                h2[m, o] += b1[n, o]
+        tanh_inplace(h2.reshape(M * H))
+        k = col[n]
+        for m in range(M):  # the value; then the output's gradient at layer 2's input
+            y = 0.0
+            for o in range(H):
+                t = h2[m, o]
+                y += t * w2[n, o]
+                h2[m, o] = w2[n, o] * (1.0 - t * t)
+            out[m, k, 0] += y
+        np.dot(h2, w1t[n], g1)  # back through layer 2
+        for m in range(M):
+            da, db = 0.0, 0.0
             for i in range(H):
-                wv = w1t[n, o, i]
-                z0 += h1[0, base + i] * wv
-                za += h1[1, base + i] * wv
-                zb += h1[2, base + i] * wv
-            h2[0, base + o], h2[1, base + o], h2[2, base + o] = z0, za, zb
-    tanh_inplace(h2[0])
-    y00, y01, y02, y10, y11, y12, y20, y21, y22 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-    for n in range(L):
-        for o in range(H):
-            j = n * H + o
-            t = h2[0, j]
-            s = 1.0 - t * t
-            ta, tb = s * h2[1, j], s * h2[2, j]
-            w20, w21, w22 = w2[n, o, 0], w2[n, o, 1], w2[n, o, 2]
-            y00, y01, y02 = y00 + t * w20, y01 + ta * w20, y02 + tb * w20
-            y10, y11, y12 = y10 + t * w21, y11 + ta * w21, y12 + tb * w21
-            y20, y21, y22 = y20 + t * w22, y21 + ta * w22, y22 + tb * w22
-    for k, v, da, db in ((0, y00, y01, y02), (1, y10, y11, y12), (2, y20, y21, y22)):
-        out[k, 0] = v + c[k]
-        for e in range(1, 4):
-            out[k, e] = da * a[e] + db * b[e]
+                t = h1[m, i]
+                gi = g1[m, i] * (1.0 - t * t)
+                da += gi * w0[0, base + i]
+                db += gi * w0[1, base + i]
+            for e in range(1, 4):
+                out[m, k, e] += da * A[m, e] + db * Bd[m, e]
 
 
 @_jit_fast
 def _terms(V, alpha, xs, prm, knots, inner, C3, Wt, f, out):
     """`OperatingSchedule.terms` for the rows (0, 1, 2): out[0:3] the flow-part offset a,
     out[3:6] the body-fixed rest b (not yet turned), duals; xs (7, 4) the inputs as duals,
-    Wt the plan's W transposed (n - 1, 6, F), f (F, 4) scratch for the features."""
+    Wt the plan's W transposed (n - 1, 6, F); f (F, 4) scratch.  (Measured slower: skipping
+    the zero entries of W, 184 of the 288 for the shipped schedule, by gathers or by each
+    row's nonzero range: either stops the vectorised fixed-length sums.)"""
     lo, hi = prm[V_LO], prm[V_HI]
     inside = 1.0 if lo <= V[0] <= hi else 0.0
     vc = min(max(V[0], lo), hi)
@@ -214,7 +226,7 @@ def _terms(V, alpha, xs, prm, knots, inner, C3, Wt, f, out):
     if d[0] < dlo[0]:
         d = dlo
     m = int(prm[M_POW])
-    for i in range(4):  # features: T_i d^j (4 m), then T_i x_j (28)
+    for i in range(4):  # features: T_i d^j (4 m), then T_i x_j (28), those some W row reads
         Ti = T[i]
         pv = _const(1.0)
         for j in range(m):
@@ -226,10 +238,9 @@ def _terms(V, alpha, xs, prm, knots, inner, C3, Wt, f, out):
             fv = _mul(Ti, (xs[j, 0], xs[j, 1], xs[j, 2], xs[j, 3]))
             for e in range(4):
                 f[4 * m + i * 7 + j, e] = fv[e]
-    F = 4 * m + 28
     for o in range(6):
         s0, s1, s2, s3 = 0.0, 0.0, 0.0, 0.0
-        for col in range(F):
+        for col in range(4 * m + 28):
             wv = Wt[k, o, col]
             s0 += f[col, 0] * wv
             s1 += f[col, 1] * wv
@@ -284,17 +295,28 @@ def _inflow(c0, mu2, muz, floor, iterations):
     return _sub(L, _div(F, Dn))
 
 
+# slots of a sample's duals in S (M, NS, 4): airspeed, alpha, cos/sin beta_h, gamma, the
+# schedule's flow-part offsets a (3) and body-fixed terms b (3, turned), the rotor
+# coefficients (3), V_f, the shroud's k
+S_V, S_AL, S_CB, S_SB, S_GA, S_A, S_B, S_C, S_VF, S_KP = 0, 1, 2, 3, 4, 5, 8, 11, 14, 15
+NS = 16
+
+
 @_jit
 def _dual(a, i):
     return (a[i, 0], a[i, 1], a[i, 2], a[i, 3])
 
 
 @_jit
-def _sample(x, u, w, prm, knots, inner, C3, W, rot, shr, srate, box, work, res):
-    """g (res[0:3]) and J = dg/dw (res[3:12], row-major) at one sample; returns a bit mask of
-    the network inputs outside the training box (1 alpha, 2 k, 4 gamma).  The torch model's
-    arithmetic (`NetworkLoads.__call__`, forces only), each line on duals."""
-    tmp, h1, h2, f = work
+def _put(S, i, d):
+    S[i, 0], S[i, 1], S[i, 2], S[i, 3] = d[0], d[1], d[2], d[3]
+
+
+@_jit
+def _front(x, u, w, prm, knots, inner, C3, Wt, tmp, f, S, Rv):
+    """One sample up to the rotor networks: the frame (R_ib and (u_r, v_r, w_r) into Rv), the
+    flow angles and the schedule's terms (duals into S).  The torch model's arithmetic
+    (`NetworkLoads.__call__`, forces only), each line on duals."""
     cf, sf = math.cos(x[3]), math.sin(x[3])
     ct, st = math.cos(x[4]), math.sin(x[4])
     cp, sp = math.cos(x[5]), math.sin(x[5])
@@ -303,10 +325,13 @@ def _sample(x, u, w, prm, knots, inner, C3, W, rot, shr, srate, box, work, res):
         (ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp),
         (-st, sf * ct, cf * ct),
     )
+    for i in range(3):
+        for j in range(3):
+            Rv[3 * i + j] = R[i][j]
     ur = (x[0] - (R[0][0] * w[0] + R[1][0] * w[1] + R[2][0] * w[2]), 1.0, 0.0, 0.0)
     vr = (x[1] - (R[0][1] * w[0] + R[1][1] * w[1] + R[2][1] * w[2]), 0.0, 1.0, 0.0)
     wr = (x[2] - (R[0][2] * w[0] + R[1][2] * w[1] + R[2][2] * w[2]), 0.0, 0.0, 1.0)
-    p, q, r = x[6], x[7], x[8]
+    Rv[9], Rv[10], Rv[11] = ur[0], vr[0], wr[0]
     # aero.flow
     vh = _sqrt(_add(_add(_mul(ur, ur), _mul(vr, vr)), _const(EPS * EPS)))
     V = _sqrt(_add(_mul(vh, vh), _mul(wr, wr)))
@@ -319,10 +344,14 @@ def _sample(x, u, w, prm, knots, inner, C3, W, rot, shr, srate, box, work, res):
     )
     cb, sb = _div(ur, vh), _div(vr, vh)
     vt = prm[VT]
-    gamma = (V[0] / vt, V[1] / vt, V[2] / vt, V[3] / vt)
+    _put(S, S_V, V)
+    _put(S, S_AL, alpha)
+    _put(S, S_CB, cb)
+    _put(S, S_SB, sb)
+    _put(S, S_GA, (V[0] / vt, V[1] / vt, V[2] / vt, V[3] / vt))
     # schedule inputs ((p, q, r)/Omega, controls), turned into the in-plane wind frame
     om = prm[OMEGA]
-    xi = (p / om, q / om, r / om, u[0], u[1], u[2], u[3])
+    xi = (x[6] / om, x[7] / om, x[8] / om, u[0], u[1], u[2], u[3])
     for j in range(7):
         tmp[j, 0], tmp[j, 1], tmp[j, 2], tmp[j, 3] = xi[j], 0.0, 0.0, 0.0
     turned = prm[TURNED] > 0.5
@@ -337,18 +366,31 @@ def _sample(x, u, w, prm, knots, inner, C3, W, rot, shr, srate, box, work, res):
             xb = _sub(_mul(c, b_), _mul(s, a_))
             for e in range(4):
                 tmp[i, e], tmp[i + 1, e] = xa[e], xb[e]
-    ab = tmp[7:13]
-    _terms(V, alpha, tmp[0:7], prm, knots, inner, C3, W, f, ab)
-    b0, b1, b2 = _dual(ab, 3), _dual(ab, 4), _dual(ab, 5)
+    ab = S[S_A : S_A + 6]
+    _terms(V, alpha, tmp[0:7], prm, knots, inner, C3, Wt, f, ab)
     if turned:
-        b0, b1 = _rot(b0, b1, c, s)
-    nn = tmp[13:16]
-    _net(alpha, gamma, rot[0], rot[1], rot[2], rot[3], rot[4], rot[5], h1, h2, nn)
-    fx, fy = _add(_dual(nn, 0), _dual(ab, 0)), _add(_dual(nn, 1), _dual(ab, 1))
-    fz = _add(_dual(nn, 2), _dual(ab, 2))
+        b0, b1 = _rot(_dual(ab, 3), _dual(ab, 4), c, s)
+        _put(S, S_B, b0)
+        _put(S, S_B + 1, b1)
+
+
+@_jit
+def _middle(prm, box, S, Rv, nn):
+    """One sample from the rotor networks' columns nn (3, 4) to the shroud networks' inputs:
+    the rotor coefficients, the inflow, V_f and k (duals into S); the out-of-box flags (1
+    alpha, 2 k, 4 gamma)."""
+    cb, sb, V = _dual(S, S_CB), _dual(S, S_SB), _dual(S, S_V)
+    fx = _add(_dual(nn, 0), _dual(S, S_A))
+    fy = _add(_dual(nn, 1), _dual(S, S_A + 1))
+    fz = _add(_dual(nn, 2), _dual(S, S_A + 2))
     bx, by = _rot(fx, fy, cb, sb)
-    cx, cy, cz = _add(bx, b0), _add(by, b1), _add(fz, b2)
+    cz = _add(fz, _dual(S, S_B + 2))
+    _put(S, S_C, _add(bx, _dual(S, S_B)))
+    _put(S, S_C + 1, _add(by, _dual(S, S_B + 1)))
+    _put(S, S_C + 2, cz)
     # inflow and the shroud's velocity parameter (aero.velocity_parameter)
+    ur, vr, wr = (Rv[9], 1.0, 0.0, 0.0), (Rv[10], 0.0, 1.0, 0.0), (Rv[11], 0.0, 0.0, 1.0)
+    vt = prm[VT]
     mu2 = _add(_mul(ur, ur), _mul(vr, vr))
     vt2 = vt * vt
     mu2 = (mu2[0] / vt2, mu2[1] / vt2, mu2[2] / vt2, mu2[3] / vt2)
@@ -359,18 +401,28 @@ def _sample(x, u, w, prm, knots, inner, C3, W, rot, shr, srate, box, work, res):
     through = _scale(sg, diff) if abs(diff[0]) >= THROUGH_MIN else _const(THROUGH_MIN)
     vf = _sqrt(_add(_sub(_mul(V, V), _mul(wr, wr)), _mul(through, through)))
     kp = _div(V, through)
+    _put(S, S_VF, vf)
+    _put(S, S_KP, kp)
+    alpha, gamma = S[S_AL, 0], S[S_GA, 0]
     flags = 0
-    if alpha[0] < box[0] or alpha[0] > box[1]:
+    if alpha < box[0] or alpha > box[1]:
         flags |= 1
     if kp[0] < box[2] or kp[0] > box[3]:
         flags |= 2
-    if gamma[0] < box[4] or gamma[0] > box[5]:
+    if gamma < box[4] or gamma > box[5]:
         flags |= 4
-    _net(alpha, kp, shr[0], shr[1], shr[2], shr[3], shr[4], shr[5], h1, h2, nn)
+    return flags
+
+
+@_jit
+def _back(x, prm, srate, S, Rv, nn, res):
+    """One sample from the shroud networks' columns nn (3, 4): g (res[0:3]) and J = dg/dw
+    (res[3:12], row-major)."""
+    cb, sb, vf = _dual(S, S_CB), _dual(S, S_SB), _dual(S, S_VF)
     sx, sy = _rot(_dual(nn, 0), _dual(nn, 1), cb, sb)
     sz = _dual(nn, 2)
     fac = _div(_const(prm[DIAM] / 2), vf)
-    rp, rq, rr = _scale(p, fac), _scale(q, fac), _scale(r, fac)
+    rp, rq, rr = _scale(x[6], fac), _scale(x[7], fac), _scale(x[8], fac)
     sx = _add(
         sx, _add(_add(_scale(srate[0, 0], rp), _scale(srate[1, 0], rq)), _scale(srate[2, 0], rr))
     )
@@ -383,12 +435,13 @@ def _sample(x, u, w, prm, knots, inner, C3, W, rot, shr, srate, box, work, res):
     qs = _scale(prm[AREA], _mul(_scale(0.5 * prm[RHO], vf), vf))
     fs, mass = prm[FS], prm[MASS]
     for i in range(3):
-        ci, si = (cx, sx) if i == 0 else ((cy, sy) if i == 1 else (cz, sz))
-        gi = _add(_scale(-fs, ci), _mul(qs, si))
+        si = sx if i == 0 else (sy if i == 1 else sz)
+        gi = _add(_scale(-fs, _dual(S, S_C + i)), _mul(qs, si))
         res[i] = gi[0] / mass
         for j in range(3):  # dv_r/dw = -R_bi: J_ij = -sum_k dg_i/dv_k R[j][k]
-            res[3 + 3 * i + j] = -(gi[1] * R[j][0] + gi[2] * R[j][1] + gi[3] * R[j][2]) / mass
-    return flags
+            res[3 + 3 * i + j] = (
+                -(gi[1] * Rv[3 * j] + gi[2] * Rv[3 * j + 1] + gi[3] * Rv[3 * j + 2]) / mass
+            )
 
 
 @_jit
@@ -399,12 +452,33 @@ def _count(flags, counts):
 
 
 @_jit
+def _eval(x, u, w, tables, work, res, counts):
+    """g and J (res (M, 12)) at M samples (x (M, 12), u (M, 4), w (M, 3)); out-of-box counts
+    added to counts.  The per-sample phases around the two batched network evaluations."""
+    prm, knots, inner, C3, Wt, rot, shr, srate, box = tables
+    tmp, f, S, Rv, NA, NB, NN, H1, H2, G1 = work
+    M = x.shape[0]
+    for m in range(M):
+        _front(x[m], u[m], w[m], prm, knots, inner, C3, Wt, tmp, f, S[m], Rv[m])
+        for e in range(4):
+            NA[m, e], NB[m, e] = S[m, S_AL, e], S[m, S_GA, e]
+    _net_batch(NA, NB, *rot, H1, H2, G1, NN)
+    for m in range(M):
+        _count(_middle(prm, box, S[m], Rv[m], NN[m]), counts)
+        for e in range(4):
+            NB[m, e] = S[m, S_KP, e]
+    _net_batch(NA, NB, *shr, H1, H2, G1, NN)
+    for m in range(M):
+        _back(x[m], prm, srate, S[m], Rv[m], NN[m], res[m])
+
+
+@_jit
 def _inverse_metric(J, r_inv, P):
-    """P = K0^-1, K0 = r_inv J^T J (3 x 3): the gauss_newton metric at zero wind."""
+    """P = K0^-1, K0 = r_inv J^T J (3 x 3, J row-major in J[0:9]): the gauss_newton metric."""
     K = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
-            K[i, j] = r_inv * (J[0, i] * J[0, j] + J[1, i] * J[1, j] + J[2, i] * J[2, j])
+            K[i, j] = r_inv * (J[i] * J[j] + J[3 + i] * J[3 + j] + J[6 + i] * J[6 + j])
     c00 = K[1, 1] * K[2, 2] - K[1, 2] * K[2, 1]
     c01 = K[1, 2] * K[2, 0] - K[1, 0] * K[2, 2]
     c02 = K[1, 0] * K[2, 1] - K[1, 1] * K[2, 0]
@@ -418,96 +492,64 @@ def _inverse_metric(J, r_inv, P):
     P[2, 2] = (K[0, 0] * K[1, 1] - K[0, 1] * K[1, 0]) / det
 
 
-def _work(m: int, LH: int):
-    """Scratch of `_sample`: duals (16, 4), hidden layers (3, L H) x 2, features (4 m + 28, 4)."""
-    return (np.zeros((16, 4)), np.zeros((3, LH)), np.zeros((3, LH)), np.zeros((4 * m + 28, 4)))
-
-
-@_jit
-def _jacobians(x, u, w, tables, work, g, J, counts):
-    """g (M, 3) and J (M, 3, 3) at M samples (x (M, 12), u (M, 4), w (M, 3))."""
-    prm, knots, inner, C3, W, rot, shr, srate, box = tables
-    res = np.empty(12)
-    for i in range(x.shape[0]):
-        _count(
-            _sample(x[i], u[i], w[i], prm, knots, inner, C3, W, rot, shr, srate, box, work, res),
-            counts,
-        )
-        for k in range(3):
-            g[i, k] = res[k]
-            for j in range(3):
-                J[i, k, j] = res[3 + 3 * k + j]
-
-
 @_jit
 def _preconditioner(x, u, r_inv, tables, work, P, counts):
-    """K0^-1 (N, 3, 3) of one flight (x (N, 12), u (N, 4)): J at zero wind, `_inverse_metric`."""
-    prm, knots, inner, C3, W, rot, shr, srate, box = tables
-    res = np.empty(12)
-    w0 = np.zeros(3)
-    J = np.empty((3, 3))
+    """K0^-1 (N, 3, 3) at N samples (x (N, 12), u (N, 4)): J at zero wind, `_inverse_metric`."""
+    res = np.empty((x.shape[0], 12))
+    _eval(x, u, np.zeros((x.shape[0], 3)), tables, work, res, counts)
     for n in range(x.shape[0]):
-        _count(
-            _sample(x[n], u[n], w0, prm, knots, inner, C3, W, rot, shr, srate, box, work, res),
-            counts,
-        )
-        for k in range(3):
-            for j in range(3):
-                J[k, j] = res[3 + 3 * k + j]
-        _inverse_metric(J, r_inv, P[n])
+        _inverse_metric(res[n, 3:], r_inv, P[n])
 
 
 @_jit
 def _vt_sequential(x, u, z, valid, P_shared, metric, coef, tables, work, out, resid, counts):
-    """The VT's sequential recursion (`VariationalEstimator._sequential`), flight by flight:
-    w (B, N, 3) entering each sample into `out`, the residual z - g into `resid`.  coef =
-    (rho, beta, dt, a_max, kappa, r_inv); metric 1 (gauss_newton): the forcing kappa K0^-1 G
-    with K0^-1 from P_shared (1, N, 3, 3) when given (flights sharing one state), else
-    computed per flight; metric 0 (gradient): G = J^T R^-1 r."""
-    prm, knots, inner, C3, W, rot, shr, srate, box = tables
+    """The VT's sequential recursion (`VariationalEstimator._sequential`) over B flights, step
+    by step (time-major arrays: x (N, B, 12), u (N, B, 4), z (N, B, 3), valid (N, B)): w
+    entering each sample into out (N, B, 3), the residual z - g into resid.  coef = (rho,
+    beta, dt, a_max, kappa, r_inv); metric 1 (gauss_newton): the forcing kappa K0^-1 G with
+    K0^-1 from P_shared (1, N, 3, 3) when given (flights sharing one state), else from each
+    flight's J at zero wind; metric 0 (gradient): G = J^T R^-1 r."""
     rho, beta, dt, a_max, kappa, r_inv = coef
-    B, N = valid.shape
-    res = np.empty(12)
-    P = np.empty((N, 3, 3))
-    for b in range(B):
-        if metric == 1:
-            if P_shared.shape[0] > 0:
-                P[:] = P_shared[0]
-            else:
-                _preconditioner(x[b], u[b], r_inv, tables, work, P, counts)
-        l0, l1, l2 = 0.0, 0.0, 0.0
-        w = np.zeros(3)
-        for n in range(N):
-            out[b, n, 0], out[b, n, 1], out[b, n, 2] = w[0], w[1], w[2]
-            _count(
-                _sample(
-                    x[b, n], u[b, n], w, prm, knots, inner, C3, W, rot, shr, srate, box, work, res
-                ),
-                counts,
-            )
-            r0, r1, r2 = z[b, n, 0] - res[0], z[b, n, 1] - res[1], z[b, n, 2] - res[2]
-            resid[b, n, 0], resid[b, n, 1], resid[b, n, 2] = r0, r1, r2
+    N, B = valid.shape
+    lam, w, w0 = np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3))
+    res, res0 = np.empty((B, 12)), np.empty((B, 12))
+    P = np.empty((3, 3))
+    shared = P_shared.shape[0] > 0
+    for n in range(N):
+        out[n] = w
+        _eval(x[n], u[n], w, tables, work, res, counts)
+        if metric == 1 and not shared:
+            _eval(x[n], u[n], w0, tables, work, res0, counts)
+        for b in range(B):
+            rb = res[b]
+            r0, r1, r2 = z[n, b, 0] - rb[0], z[n, b, 1] - rb[1], z[n, b, 2] - rb[2]
+            resid[n, b, 0], resid[n, b, 1], resid[n, b, 2] = r0, r1, r2
             r0, r1, r2 = r_inv * r0, r_inv * r1, r_inv * r2
-            G0 = r0 * res[3] + r1 * res[6] + r2 * res[9]
-            G1 = r0 * res[4] + r1 * res[7] + r2 * res[10]
-            G2 = r0 * res[5] + r1 * res[8] + r2 * res[11]
+            G0 = r0 * rb[3] + r1 * rb[6] + r2 * rb[9]
+            G1 = r0 * rb[4] + r1 * rb[7] + r2 * rb[10]
+            G2 = r0 * rb[5] + r1 * rb[8] + r2 * rb[11]
             if metric == 1:
-                Pn = P[n]
+                if shared:
+                    Pn = P_shared[0, n]
+                else:
+                    _inverse_metric(res0[b, 3:], r_inv, P)
+                    Pn = P
                 G0, G1, G2 = (
                     kappa * (Pn[0, 0] * G0 + Pn[0, 1] * G1 + Pn[0, 2] * G2),
                     kappa * (Pn[1, 0] * G0 + Pn[1, 1] * G1 + Pn[1, 2] * G2),
                     kappa * (Pn[2, 0] * G0 + Pn[2, 1] * G1 + Pn[2, 2] * G2),
                 )
-            if valid[b, n]:
-                l0, l1, l2 = rho * l0 + beta * G0, rho * l1 + beta * G1, rho * l2 + beta * G2
+            if valid[n, b]:
+                l0 = rho * lam[b, 0] + beta * G0
+                l1 = rho * lam[b, 1] + beta * G1
+                l2 = rho * lam[b, 2] + beta * G2
+                lam[b, 0], lam[b, 1], lam[b, 2] = l0, l1, l2
                 norm = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
                 if norm > 0:
                     k = a_max * math.tanh(norm) / norm
-                    w[0], w[1], w[2] = (
-                        w[0] + dt * (k * l0),
-                        w[1] + dt * (k * l1),
-                        w[2] + dt * (k * l2),
-                    )
+                    w[b, 0] = w[b, 0] + dt * (k * l0)
+                    w[b, 1] = w[b, 1] + dt * (k * l1)
+                    w[b, 2] = w[b, 2] + dt * (k * l2)
 
 
 def add_counts(envelope, evaluations: int, counts) -> None:
@@ -548,9 +590,13 @@ class NetworkKernel:
         srate = np.ascontiguousarray(loads.shr_rate.numpy()[:, :3])
         self.tables = (
             prm, sp.knots.numpy().copy(), sp.inner.numpy().copy(), C3.numpy().copy(),
-            np.ascontiguousarray(W.numpy().transpose(0, 2, 1)), nets[0], nets[1], srate, box,
+            _plan_arrays(W.numpy()), nets[0], nets[1], srate, box,
         )  # fmt: skip
-        self._work = (int(sched.offsets.m), max(n[0].shape[1] for n in nets))
+        L = max(n[2].shape[0] for n in nets)
+        H = nets[0][2].shape[1]
+        if any(n[2].shape[1] != H for n in nets):
+            raise ValueError("rotor and shroud networks of different widths")
+        self._shape = (int(sched.offsets.m), L, H)
 
     @classmethod
     def for_model(cls, model):
@@ -572,55 +618,81 @@ class NetworkKernel:
         ):
             return None
         if getattr(loads, "_kernel", None) is None:
-            loads._kernel = cls(model)
-        return loads._kernel
+            try:
+                loads._kernel = cls(model)
+            except ValueError:  # a layout `_net_batch` is not written for: the torch path
+                loads._kernel = False
+        return loads._kernel or None
 
-    def work(self):
-        return _work(*self._work)
+    def work(self, M: int):
+        """Scratch of `_eval` for batches of M samples: schedule inputs (7, 4), features
+        (4 m + 28, 4), the duals S (M, NS, 4), frame Rv (M, 12), network inputs (M, 4) x 2 and
+        outputs (M, 3, 4), hidden layers and gradients (L, M, H) x 3."""
+        m, L, H = self._shape
+        z = np.zeros
+        return (
+            z((7, 4)), z((4 * m + 28, 4)), z((M, NS, 4)), z((M, 12)), z((M, 4)), z((M, 4)),
+            z((M, 3, 4)), z((L, M, H)), z((L, M, H)), z((L, M, H)),
+        )  # fmt: skip
 
     def jacobian(self, x, u, w):
         """(g (M, 3) [m/s^2], J = dg/dw (M, 3, 3) [1/s], outside-box counts (alpha, k, gamma))
         at M samples of state x (M, 12), controls u (M, 4), NED wind w (M, 3) (numpy)."""
         x, u, w = (np.ascontiguousarray(a, dtype=float).reshape(-1, a.shape[-1]) for a in (x, u, w))
-        g, J, counts = np.empty((len(x), 3)), np.empty((len(x), 3, 3)), np.zeros(3, dtype=np.int64)
-        _jacobians(x, u, w, self.tables, self.work(), g, J, counts)
-        return g, J, counts
+        res, counts = np.empty((len(x), 12)), np.zeros(3, dtype=np.int64)
+        _eval(x, u, w, self.tables, self.work(len(x)), res, counts)
+        return res[:, :3], res[:, 3:].reshape(-1, 3, 3), counts
 
     def preconditioner(self, x, u, r_inv: float):
         """K0^-1 (N, 3, 3) of one flight (x (N, 12), u (N, 4)) and the outside-box counts."""
         x, u = (np.ascontiguousarray(a, dtype=float) for a in (x, u))
         P, counts = np.empty((len(x), 3, 3)), np.zeros(3, dtype=np.int64)
-        _preconditioner(x, u, float(r_inv), self.tables, self.work(), P, counts)
+        _preconditioner(x, u, float(r_inv), self.tables, self.work(len(x)), P, counts)
         return P, counts
 
     def sequential(self, x, u, z, valid, P_shared, gauss_newton: bool, coef):
         """The VT's sequential recursion over (B, N) flights (numpy inputs; `_vt_sequential`):
         (w entering each sample (B, N, 3), residual z - g (B, N, 3), outside-box counts)."""
-        x, u, z = (np.ascontiguousarray(a, dtype=float) for a in (x, u, z))
-        B, N = valid.shape
-        out, resid = np.empty((B, N, 3)), np.empty((B, N, 3))
+        # time-major: each step's (B, m) inputs contiguous
+        x, u, z = (np.ascontiguousarray(np.swapaxes(a, 0, 1), dtype=float) for a in (x, u, z))
+        ok = np.ascontiguousarray(np.swapaxes(valid, 0, 1), dtype=np.bool_)
+        N, B = ok.shape
+        out, resid = np.empty((N, B, 3)), np.empty((N, B, 3))
         counts = np.zeros(3, dtype=np.int64)
         P = np.zeros((0, N, 3, 3)) if P_shared is None else np.ascontiguousarray(P_shared[None])
         coef = tuple(float(c) for c in coef)
         _vt_sequential(
-            x, u, z, np.ascontiguousarray(valid, dtype=np.bool_), P, int(gauss_newton), coef,
-            self.tables, self.work(), out, resid, counts,
+            x, u, z, ok, P, int(gauss_newton), coef, self.tables, self.work(B), out, resid,
+            counts,
         )  # fmt: skip
-        return out, resid, counts
+        return np.swapaxes(out, 0, 1), np.swapaxes(resid, 0, 1), counts
+
+
+def _plan_arrays(W: np.ndarray):
+    """The schedule plan's W (n - 1, F, 6) for `_terms`, transposed (n - 1, 6, F)."""
+    return np.ascontiguousarray(W.transpose(0, 2, 1))
 
 
 def _net_arrays(fused):
-    """`export._fused` (L, H, w0, b0, w1, b1, w2, c) as the kernel's arrays: w0 (2, L H), b0
-    (L H,), layer 2 transposed (L, H out, H in) (the blocks of a block-diagonal layer), b1
-    (L, H), w2 (L, H, 3), c (3,): the three force columns."""
+    """`export._fused` (L, H, w0, b0, w1, b1, w2, c) as `_net_batch`'s arrays: w0 (2, L H), b0
+    (L H,), layer 2 (L, H in, H out) (the blocks of a block-diagonal layer) and its transpose,
+    b1 (L, H), each network's output weights (L, H) and column (L,) among the three force
+    columns, c (3,)."""
     L, H, w0, b0, w1, b1, w2, c = (t.numpy() if isinstance(t, torch.Tensor) else t for t in fused)
     if w1.ndim == 2:
         w1 = np.stack([w1[i * H : (i + 1) * H, i * H : (i + 1) * H] for i in range(L)])
+    w2 = w2[:, :3].reshape(L, H, 3)
+    used = np.abs(w2).max(1) > 0  # (L, 3): the column each network writes (folded: one)
+    if (used.sum(1) > 1).any():
+        raise ValueError("a folded network writes more than one force column")
+    col = np.where(used.any(1), used.argmax(1), 0).astype(np.int64)
     return (
         np.ascontiguousarray(w0, dtype=float),
         np.ascontiguousarray(b0, dtype=float).reshape(L * H),
-        np.ascontiguousarray(w1.transpose(0, 2, 1), dtype=float),  # (L, out, in)
+        np.ascontiguousarray(w1, dtype=float),
+        np.ascontiguousarray(w1.transpose(0, 2, 1), dtype=float),
         np.ascontiguousarray(b1, dtype=float).reshape(L, H),
-        np.ascontiguousarray(w2[:, :3], dtype=float).reshape(L, H, 3),
+        np.ascontiguousarray(w2[np.arange(L), :, col], dtype=float),
+        col,
         np.ascontiguousarray(c[:3], dtype=float),
     )
