@@ -13,6 +13,10 @@ handed out before the single tests, whatever this order.
 
 from __future__ import annotations
 
+import sys
+
+import pytest
+
 # the longest single tests of `make test` on 2 (nearly idle) workers at 10c4af8
 # (seconds): vehicle pipeline 54, damaged logs 45, submitit sweep 42, amax and Monte Carlo
 # sweeps 37 / 36, evaluate end to end 37, wheel and user case 32 / 29, two widths 31, envelope 28
@@ -38,6 +42,15 @@ def pytest_configure(config):
     import torch
 
     torch.set_num_threads(1)
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Back to one thread after a test that set more (an in-process training: threads=2)."""
+    yield
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
 
 
 def _rank(item, heavy) -> int:
