@@ -70,7 +70,7 @@ def test_float32_model_keeps_what_it_cannot_fold():
 def test_batched_wind_moves_far_below_the_bars(model, logs):
     b = stack_logs(logs, "state", "accel")
     # the option is the torch path's (the compiled kernel is float64 whatever it says)
-    kw = {"solver": "sequential", "batch_kernel": "torch"}
+    kw = {"solver": "sequential", "kernel": "torch"}
     f64 = _vt(model, batch_network_dtype="float64", **kw).estimate_batch(b)
     f32 = _vt(model, batch_network_dtype="float32", **kw).estimate_batch(b)
     diff = max(float(np.abs(a.wind - c.wind).max()) for a, c in zip(f64, f32, strict=True))

@@ -62,7 +62,7 @@ METRICS = ("gradient", "gauss_newton")
 SOLVERS = ("sequential", "parallel", "auto")
 MISSING_TRUE_STATE = ("measured", "error")
 BATCH_NETWORK_DTYPES = ("float64", "float32")
-BATCH_KERNELS = ("auto", "torch")
+KERNELS = ("auto", "torch")
 
 
 @dataclass(frozen=True)
@@ -81,7 +81,7 @@ class VTConfig:
     metric: str = "gauss_newton"  # gradient (paper) | gauss_newton (co-state driven by K^-1 G)
     gauss_newton_gain: float = 20.0  # 1/(m s), kappa in lam' = kappa K^-1 G; assumed
     batch_network_dtype: str = "float64"  # the sequential (batched) solver's networks
-    batch_kernel: str = "auto"  # the sequential solver's model: compiled where it can be
+    kernel: str = "auto"  # the model of both solvers: compiled (vt_kernel) where it can be
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
@@ -120,10 +120,9 @@ class VTConfig:
                 prefix,
                 VTConfig.batch_network_dtype,
             ),
-            # auto: the compiled model (`vt_kernel`) where it reproduces the network model
-            batch_kernel=config.choice(
-                cfg, "batch_kernel", BATCH_KERNELS, prefix, VTConfig.batch_kernel
-            ),
+            # auto: the compiled model (`vt_kernel`) where it reproduces the network model, in
+            # both solvers
+            kernel=config.choice(cfg, "kernel", KERNELS, prefix, VTConfig.kernel),
         )
 
     def recursion(self, dt: float) -> tuple[float, float]:
@@ -221,6 +220,14 @@ class VariationalEstimator:
         G is one reverse-mode VJP; where J is wanted anyway (its three rows are three reverse
         passes), G is J^T R^-1 r from those rows instead of a fourth pass: the same autograd
         derivatives, summed in another order (~1e-16 relative)."""
+        kernel = self._kernel() if model is None or model is self.model else None
+        if kernel is not None:  # g and J from the compiled model: J comes with every call
+            g, J = self._kernel_jacobian(kernel, x, u, w)
+            resid = z - g
+            if not need_jacobian:
+                G = (J.transpose(-1, -2) @ (self.r_inv * resid).unsqueeze(-1)).squeeze(-1)
+                return G, None, resid
+            return self._from_jacobian(J, resid)
         w = w.detach().requires_grad_(True)
         g = (model or self.model).specific_force(x, u, w)
         resid = (z - g).detach()
@@ -230,6 +237,14 @@ class VariationalEstimator:
         rows = [torch.autograd.grad(g[..., i].sum(), w, retain_graph=i < 2)[0] for i in range(3)]
         J = torch.stack(rows, -2)  # (..., 3 outputs, 3 wind)
         return self._from_jacobian(J, resid)
+
+    def _kernel_jacobian(self, kernel, x, u, w):
+        """(g, J) at (..., 12) x, (..., 4) u, (..., 3) w through the compiled model, as torch
+        tensors of the inputs' leading shape; the model's out-of-box counter updated."""
+        lead = x.shape[:-1]
+        g, J, counts = kernel.jacobian(*(v.detach().numpy() for v in (x, u, w)))
+        add_counts(getattr(self.model.loads, "envelope", None), g.shape[0], counts)
+        return torch.from_numpy(g).reshape(*lead, 3), torch.from_numpy(J).reshape(*lead, 3, 3)
 
     def _from_jacobian(self, J, resid):
         """(G = J^T R^-1 r, M = -J^T R^-1 J, r) from J (..., 3, 3) and the residual r."""
@@ -245,7 +260,11 @@ class VariationalEstimator:
         if self.cfg.metric != "gauss_newton":
             return (None, None) if z is None else (None, None, None, None)
         w0 = torch.zeros(*x.shape[:-1], 3, dtype=x.dtype)
-        g, J = wind_jacobian(model or self.model, x, u, w0)
+        kernel = self._kernel() if model is None or model is self.model else None
+        if kernel is not None:
+            g, J = self._kernel_jacobian(kernel, x, u, w0)
+        else:
+            g, J = wind_jacobian(model or self.model, x, u, w0)
         K0 = self.r_inv * J.transpose(-1, -2) @ J
         out = (torch.linalg.inv(K0), -K0)
         if z is None:
@@ -321,9 +340,9 @@ class VariationalEstimator:
 
     # -- solvers -------------------------------------------------------------------------------
     def _kernel(self):
-        """The compiled model of the sequential solver (`vt_kernel.NetworkKernel`), or None:
-        `batch_kernel: torch`, a model it does not reproduce, or numba missing."""
-        if self.cfg.batch_kernel == "torch":
+        """The compiled model (`vt_kernel.NetworkKernel`), or None: `kernel: torch`, a model
+        it does not reproduce, or numba missing."""
+        if self.cfg.kernel == "torch":
             return None
         return NetworkKernel.for_model(self.model)
 
