@@ -13,10 +13,10 @@ import torch
 from flight_fixtures import conf_yaml, short_flight
 
 from rotorwind.errors import ConfigError
-from rotorwind.estimation.base import stack_logs
+from rotorwind.estimation.base import hold_last, stack_logs
 from rotorwind.estimation.nn_model import network_model, wind_jacobian
 from rotorwind.estimation.vt import VariationalEstimator, VTConfig
-from rotorwind.estimation.vt_kernel import NetworkKernel, tanh_inplace
+from rotorwind.estimation.vt_kernel import NetworkKernel, held_time_major, tanh_inplace
 from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
 from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.vehicle.params import default_vehicle
@@ -55,6 +55,19 @@ def test_tanh_equals_numpy():
     ref = np.tanh(x)
     # measured 2.2e-16 relative (Cephes' rational and exp forms)
     assert np.max(np.abs(got - ref) / np.maximum(np.abs(ref), 1e-300)) < 1e-15
+
+
+def test_held_time_major_is_hold_last_transposed():
+    rng = np.random.default_rng(2)
+    v = rng.normal(size=(4, 9, 3))
+    valid = np.ones((4, 9), dtype=bool)
+    valid[0, :3] = False  # invalid start
+    valid[1, 4:7] = False  # a gap
+    valid[2] = False  # never valid
+    valid[3, -2:] = False  # invalid end
+    v[~valid] = np.nan
+    ref = hold_last(torch.from_numpy(v), torch.from_numpy(valid)).numpy()
+    assert np.array_equal(held_time_major(v, valid), ref.transpose(1, 0, 2))
 
 
 def test_force_and_jacobian_equal_autograd(model):

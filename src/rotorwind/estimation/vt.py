@@ -44,7 +44,7 @@ from ..errors import RotorwindError
 from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian, with_float32_networks
-from .vt_kernel import NetworkKernel, add_counts
+from .vt_kernel import NetworkKernel, add_counts, held_time_major
 
 COSTATES = ("literal", "leaky", "algebraic")
 # Sweeps after which a window sample's linearisation is taken afresh at its trajectory (the
@@ -137,6 +137,11 @@ class VTConfig:
 def _same_flights(v: torch.Tensor) -> bool:
     """Whether every flight of a (B, N, m) batch has exactly the first one's values."""
     return bool((v == v[:1]).all())
+
+
+def _same_time_major(v: np.ndarray) -> bool:
+    """`_same_flights` of a time-major (N, B, m) array."""
+    return bool((v == v[:, :1]).all())
 
 
 def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
@@ -346,31 +351,32 @@ class VariationalEstimator:
             return None
         return NetworkKernel.for_model(self.model)
 
-    def _sequential_kernel(self, kernel, b: Batch, x, u, z):
-        """`_sequential` through the compiled model: the same recursion, the networks in
-        float64 whatever `batch_network_dtype` (that option is the torch path's)."""
+    def _sequential_kernel(self, kernel, b: Batch):
+        """`_sequential` through the compiled model, on the batch's raw arrays (the held
+        inputs made time-major in one pass, `vt_kernel.held_time_major`): the same recursion,
+        the networks in float64 whatever `batch_network_dtype` (the torch path's option)."""
         B, N = b.valid.shape
         rho, beta = self.cfg.recursion(b.dt)
         gauss_newton = self.cfg.metric == "gauss_newton"
-        xs, us, zs = (v.detach().numpy() for v in (x, u, z))
+        valid = b.valid.numpy()
+        xs, us, zs = (
+            held_time_major(v.detach().numpy(), valid) for v in (b.state, b.controls, b.meas)
+        )
         shared, evals, pre_counts = None, B * N, np.zeros(3, dtype=np.int64)
-        if gauss_newton and B > 1 and _same_flights(x) and _same_flights(u):
+        if gauss_newton and B > 1 and _same_time_major(xs) and _same_time_major(us):
             # copies of one flight's state: the data-only metric once for all (as the torch path)
-            shared, pre_counts = kernel.preconditioner(xs[0], us[0], self.r_inv)
+            shared, pre_counts = kernel.preconditioner(
+                np.ascontiguousarray(xs[:, 0]), np.ascontiguousarray(us[:, 0]), self.r_inv
+            )
             evals += N
         elif gauss_newton:
             evals += B * N
         coef = (rho, beta, b.dt, self.cfg.a_max, self.cfg.gauss_newton_gain, self.r_inv)
-        out, resid, counts = kernel.sequential(
-            xs, us, zs, b.valid.numpy(), shared, gauss_newton, coef
-        )
+        out, resid, counts = kernel.sequential(xs, us, zs, valid, shared, gauss_newton, coef)
         add_counts(getattr(self.model.loads, "envelope", None), evals, counts + pre_counts)
         return out, np.linalg.norm(resid, axis=-1), {"sweeps": N, "kernel": "numba"}
 
     def _sequential(self, b: Batch, x, u, z):
-        kernel = self._kernel()
-        if kernel is not None:
-            return self._sequential_kernel(kernel, b, x, u, z)
         B, N = b.valid.shape
         rho, beta = self.cfg.recursion(b.dt)
         lam = np.zeros((B, 3))
@@ -525,10 +531,14 @@ class VariationalEstimator:
         WindEstimate per flight."""
         start = time.perf_counter()
         env = envelope_counter(self.model)
-        x, u, z = (hold_last(v, b.valid) for v in (b.state, b.controls, b.meas))
-        with torch.enable_grad():
-            solve = self._parallel if self._use_parallel(b) else self._sequential
-            wind, rnorm, info = solve(b, x, u, z)
+        kernel = None if self._use_parallel(b) else self._kernel()
+        if kernel is not None:  # holds the inputs itself
+            wind, rnorm, info = self._sequential_kernel(kernel, b)
+        else:
+            x, u, z = (hold_last(v, b.valid) for v in (b.state, b.controls, b.meas))
+            with torch.enable_grad():
+                solve = self._parallel if self._use_parallel(b) else self._sequential
+                wind, rnorm, info = solve(b, x, u, z)
         wall = time.perf_counter() - start
         if not np.isfinite(wind).all():
             n = int(np.argmax(~np.isfinite(wind).all(-1).any(0)))

@@ -651,10 +651,10 @@ class NetworkKernel:
         return P, counts
 
     def sequential(self, x, u, z, valid, P_shared, gauss_newton: bool, coef):
-        """The VT's sequential recursion over (B, N) flights (numpy inputs; `_vt_sequential`):
-        (w entering each sample (B, N, 3), residual z - g (B, N, 3), outside-box counts)."""
-        # time-major: each step's (B, m) inputs contiguous
-        x, u, z = (np.ascontiguousarray(np.swapaxes(a, 0, 1), dtype=float) for a in (x, u, z))
+        """The VT's sequential recursion over B flights of N samples (`_vt_sequential`): x, u,
+        z time-major (N, B, m) numpy (`held_time_major`), valid (B, N).  Returns (w entering
+        each sample (B, N, 3), residual z - g (B, N, 3), outside-box counts)."""
+        x, u, z = (np.ascontiguousarray(a, dtype=float) for a in (x, u, z))
         ok = np.ascontiguousarray(np.swapaxes(valid, 0, 1), dtype=np.bool_)
         N, B = ok.shape
         out, resid = np.empty((N, B, 3)), np.empty((N, B, 3))
@@ -666,6 +666,24 @@ class NetworkKernel:
             counts,
         )  # fmt: skip
         return np.swapaxes(out, 0, 1), np.swapaxes(resid, 0, 1), counts
+
+
+def held_time_major(v: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """`base.hold_last` (invalid samples replaced by the last valid one, the first valid one
+    before it; NaN -> 0) of (B, N, m) v, laid out time-major (N, B, m): one gather, where
+    hold_last and a transposed copy were three passes over the batch (0.5 GB at the bench's
+    1000 x 5001 states)."""
+    B, N = valid.shape
+    if valid.all():  # nothing to hold: a transposed copy (3x faster than the gather)
+        out = np.ascontiguousarray(v.transpose(1, 0, 2))
+    else:
+        idx = np.where(valid, np.arange(N), 0)
+        np.maximum.accumulate(idx, axis=1, out=idx)
+        first = valid.argmax(axis=1)
+        idx = np.where(np.cumsum(valid, axis=1) == 0, first[:, None], idx)
+        out = v[np.arange(B)[None, :], idx.T]  # (N, B, m)
+    # nan_to_num's own passes (isposinf, isneginf) only where there is something to replace
+    return out if np.isfinite(out).all() else np.nan_to_num(out, copy=False)
 
 
 def _plan_arrays(W: np.ndarray):
