@@ -22,7 +22,7 @@ def main(cfg):
         f"{r['vt_floor_s']:.3f} s) | EKF {r['ekf_s']:.3f} s | ekf_accel {r['ekf_accel_s']:.3f} s | "
         f"smoother {r['smoother_s']:.3f} s | EKF/VT {r['ekf_over_vt']:.1f} (paper {lo:g}-{hi:g}) | "
         f"batched VT {r['vt_batch_flight_steps_per_s']:.0f} flight-steps/s "
-        f"({r['vt_batch_flights']} flights; "
+        f"({r['vt_batch_flights']} flights, {r['vt_batch_kernel']} model; "
         f"{r['vt_batch_measured_flight_steps_per_s']:.0f} on their measured states) | "
         f"batched simulation {r['sim_batch_flight_steps_per_s']:.0f} flight-steps/s "
         f"({r['sim_batch_flights']} flights)"
