@@ -182,3 +182,14 @@ def test_single_flight_solver_through_the_kernel(model):
     assert np.abs(fast.wind).max() > 0.05
     for key in ("sweeps", "envelope_outside"):
         assert fast.diagnostics[key] == ref.diagnostics[key]
+
+
+def test_wrong_shapes_refused_before_the_compiled_loops(model):
+    """The compiled loops do not check bounds: the wrappers refuse what would overrun."""
+    kernel = NetworkKernel.for_model(model)
+    x, u, w = _states(4)
+    with pytest.raises(ValueError, match="expected"):
+        kernel.jacobian(x[:, :9], u, w)
+    with pytest.raises(ValueError, match="time-major"):
+        # (B, N, m) where time-major (N, B, m) is expected
+        kernel.sequential(x[None], u[None], w[None], np.ones((1, 4), bool), None, True, (0,) * 6)

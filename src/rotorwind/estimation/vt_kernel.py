@@ -639,6 +639,10 @@ class NetworkKernel:
         """(g (M, 3) [m/s^2], J = dg/dw (M, 3, 3) [1/s], outside-box counts (alpha, k, gamma))
         at M samples of state x (M, 12), controls u (M, 4), NED wind w (M, 3) (numpy)."""
         x, u, w = (np.ascontiguousarray(a, dtype=float).reshape(-1, a.shape[-1]) for a in (x, u, w))
+        if x.shape[1] != 12 or u.shape != (len(x), 4) or w.shape != (len(x), 3):
+            raise ValueError(
+                f"x, u, w: expected (M, 12), (M, 4), (M, 3), got {x.shape}, {u.shape}, {w.shape}"
+            )
         res, counts = np.empty((len(x), 12)), np.zeros(3, dtype=np.int64)
         _eval(x, u, w, self.tables, self.work(len(x)), res, counts)
         return res[:, :3], res[:, 3:].reshape(-1, 3, 3), counts
@@ -646,6 +650,8 @@ class NetworkKernel:
     def preconditioner(self, x, u, r_inv: float):
         """K0^-1 (N, 3, 3) of one flight (x (N, 12), u (N, 4)) and the outside-box counts."""
         x, u = (np.ascontiguousarray(a, dtype=float) for a in (x, u))
+        if x.ndim != 2 or x.shape[1] != 12 or u.shape != (len(x), 4):
+            raise ValueError(f"x, u: expected (N, 12), (N, 4), got {x.shape}, {u.shape}")
         P, counts = np.empty((len(x), 3, 3)), np.zeros(3, dtype=np.int64)
         _preconditioner(x, u, float(r_inv), self.tables, self.work(len(x)), P, counts)
         return P, counts
@@ -657,6 +663,12 @@ class NetworkKernel:
         x, u, z = (np.ascontiguousarray(a, dtype=float) for a in (x, u, z))
         ok = np.ascontiguousarray(np.swapaxes(valid, 0, 1), dtype=np.bool_)
         N, B = ok.shape
+        # compiled loops do not check bounds: a wrong shape here would write past the arrays
+        for name, a, m in (("x", x, 12), ("u", u, 4), ("z", z, 3)):
+            if a.shape != (N, B, m):
+                raise ValueError(f"{name}: expected time-major ({N}, {B}, {m}), got {a.shape}")
+        if P_shared is not None and np.shape(P_shared) != (N, 3, 3):
+            raise ValueError(f"P_shared: expected ({N}, 3, 3), got {np.shape(P_shared)}")
         out, resid = np.empty((N, B, 3)), np.empty((N, B, 3))
         counts = np.zeros(3, dtype=np.int64)
         P = np.zeros((0, N, 3, 3)) if P_shared is None else np.ascontiguousarray(P_shared[None])
