@@ -71,3 +71,19 @@ def test_machine_record():
     m = machine()
     assert m["cpu_count"] >= 1 and m["torch_threads"] >= 1
     assert {"processor", "cpu_model", "torch"} <= set(m)
+
+
+def test_printed_keys_are_written():
+    """Every figure scripts/bench.py prints is a key bench() writes (a renamed key made the
+    script fail after the whole bench had run)."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    script = (root / "scripts" / "bench.py").read_text()
+    source = (root / "src" / "rotorwind" / "evaluation" / "bench.py").read_text()
+    printed = set(re.findall(r"r\['([a-z_]+)'\]", script))
+    timed = {f"{name}_s" for name in ("vt", "ekf", "ekf_accel", "smoother")}  # f"{name}_s"
+    assert len(printed) > 10
+    missing = {k for k in printed - timed if f'"{k}"' not in source}
+    assert not missing, missing

@@ -143,7 +143,7 @@ def bench(cfg, out_dir: Path) -> dict:
         # the batched (sequential) solver's networks: float32 or float64 (conf/estimator/vt.yaml)
         out["vt_batch_network_dtype"] = vt.cfg.batch_network_dtype
         # the sequential solver's model: the compiled kernel (numba) or torch (conf: kernel)
-        out["vt_kernel"] = "numba" if vt._kernel() is not None else "torch"
+        out["vt_batch_kernel"] = "numba" if vt._kernel() is not None else "torch"
         out["vt_batch_s"] = batch_s
         out["vt_batch_flight_steps_per_s"] = n * log.n / batch_s
         # The copies share the true state, which the VT above reads (the paper's setting): its
