@@ -193,3 +193,20 @@ def test_wrong_shapes_refused_before_the_compiled_loops(model):
     with pytest.raises(ValueError, match="time-major"):
         # (B, N, m) where time-major (N, B, m) is expected
         kernel.sequential(x[None], u[None], w[None], np.ones((1, 4), bool), None, True, (0,) * 6)
+
+
+def test_warm_up_compiles_the_types_the_kernel_passes(model):
+    """warm_up's dummy tables have the real tables' types: after it, the real kernel's entry
+    points have no signature warm_up did not compile (each new one would be a compile)."""
+    from rotorwind.estimation import vt_kernel
+
+    assert vt_kernel.warm_up()
+    before = {f: len(getattr(vt_kernel, f).signatures) for f in ("_eval", "_vt_sequential")}
+    kernel = NetworkKernel.for_model(model)
+    x, u, w = _states(3)
+    kernel.jacobian(x, u, w)
+    P, _ = kernel.preconditioner(x, u, 400.0)
+    xt, ut, zt = x[:, None].copy(), u[:, None].copy(), w[:, None].copy()
+    kernel.sequential(xt, ut, zt, np.ones((1, 3), bool), P, True, (0.9, 0.01, 0.01, 1, 1, 1))
+    after = {f: len(getattr(vt_kernel, f).signatures) for f in before}
+    assert after == before and min(before.values()) >= 1, (before, after)

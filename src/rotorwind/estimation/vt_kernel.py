@@ -23,11 +23,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import torch
 
 try:
     import numba
-except ImportError:  # the VT falls back to the torch model (`batch_kernel: auto`)
+except ImportError:  # the VT falls back to the torch model (`kernel: auto`)
     numba = None
 
 EPS = 1e-6  # aero.flow's regularisation of |v_h| [m/s]
@@ -680,6 +679,37 @@ class NetworkKernel:
         return np.swapaxes(out, 0, 1), np.swapaxes(resid, 0, 1), counts
 
 
+def warm_up() -> bool:
+    """Compile the kernel's entry points (or load them from numba's on-disk cache) for the
+    types `NetworkKernel` passes, on tiny dummy tables: processes started afterwards load
+    them instead of each compiling them (~30 s).  The test suite's controller calls this
+    before its workers start.  Imports no torch.  Returns whether numba is there."""
+    if numba is None:
+        return False
+    m, L, H, n = 3, 2, 4, 4  # sizes are not part of the compiled types
+    z = np.zeros
+    net = (z((2, L * H)), z(L * H), z((L, H, H)), z((L, H, H)), z((L, H)), z((L, H)),
+           np.zeros(L, dtype=np.int64), z(3))  # fmt: skip
+    prm = z(N_PRM)
+    prm[[MASS, RHO, AREA, DIAM, FS, VT, OMEGA, FLOOR, ITER, V_HI, M_POW]] = (
+        1.0, 1.2, 0.5, 0.8, 1.0, 150.0, 100.0, 0.01, 2.0, 45.0, m,
+    )  # fmt: skip
+    knots = np.linspace(0.0, 45.0, n)
+    kernel = NetworkKernel.__new__(NetworkKernel)
+    kernel.tables = (
+        prm, knots, knots[1:-1].copy(), z((n - 1, 4, 3)), z((n - 1, 6, 4 * m + 28)), net, net,
+        z((3, 3)), np.array([-1.0, 1.0, 0.0, 10.0, -1.0, 1.0]),
+    )  # fmt: skip
+    kernel._shape = (m, L, H)
+    x, u = z((2, 12)), z((2, 4))
+    x[:, 0] = 20.0
+    kernel.jacobian(x, u, z((2, 3)))
+    P, _ = kernel.preconditioner(x, u, 1.0)
+    xt, ut, zt = x[:, None].copy(), u[:, None].copy(), z((2, 1, 3))
+    kernel.sequential(xt, ut, zt, np.ones((1, 2), bool), P, True, (0.9, 0.01, 0.01, 1, 1, 1))
+    return True
+
+
 def held_time_major(v: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """`base.hold_last` (invalid samples replaced by the last valid one, the first valid one
     before it; NaN -> 0) of (B, N, m) v, laid out time-major (N, B, m): one gather, where
@@ -708,7 +738,8 @@ def _net_arrays(fused):
     (L H,), layer 2 (L, H in, H out) (the blocks of a block-diagonal layer) and its transpose,
     b1 (L, H), each network's output weights (L, H) and column (L,) among the three force
     columns, c (3,)."""
-    L, H, w0, b0, w1, b1, w2, c = (t.numpy() if isinstance(t, torch.Tensor) else t for t in fused)
+    # torch tensors to numpy (this module does not import torch: `warm_up` runs without it)
+    L, H, w0, b0, w1, b1, w2, c = (t.numpy() if hasattr(t, "numpy") else t for t in fused)
     if w1.ndim == 2:
         w1 = np.stack([w1[i * H : (i + 1) * H, i * H : (i + 1) * H] for i in range(L)])
     w2 = w2[:, :3].reshape(L, H, 3)
