@@ -52,3 +52,11 @@ def test_required_key_missing():
     with pytest.raises(ConfigError, match="x.mode.*missing"):
         config.choice({}, "mode", ("a", "b"), "x.")
     assert config.choice({}, "mode", ("a", "b"), "x.", default="b") == "b"
+
+
+def test_vt_unknown_key_refused_by_name():
+    """A renamed or misspelt key (session 7 renamed batch_kernel to kernel) is an error, not
+    silently its default."""
+    with pytest.raises(ConfigError, match="estimator.batch_kernel.*unknown key"):
+        VTConfig.from_config({**VT, "batch_kernel": "torch"})
+    assert VTConfig.from_config({**VT, "kernel": "torch"}).kernel == "torch"

@@ -27,6 +27,14 @@ def get(cfg: Mapping, key: str, prefix: str = "") -> Any:
 _REQUIRED = object()
 
 
+def no_unknown(cfg: Mapping, known, prefix: str = "") -> None:
+    """ConfigError naming the first key of cfg not in `known` (a misspelt or renamed key is
+    otherwise read as absent, and its default used without a word)."""
+    extra = sorted(set(cfg) - set(known)) if isinstance(cfg, Mapping) else []
+    if extra:
+        raise ConfigError(f"{prefix}{extra[0]}", f"unknown key; known: {sorted(known)}")
+
+
 def choice(cfg: Mapping, key: str, allowed, prefix: str = "", default=_REQUIRED) -> str:
     """cfg[key] as a string, one of `allowed` (a missing key: `default`, or an error without
     one); ConfigError names the key."""

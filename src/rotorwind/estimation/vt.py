@@ -63,6 +63,12 @@ SOLVERS = ("sequential", "parallel", "auto")
 MISSING_TRUE_STATE = ("measured", "error")
 BATCH_NETWORK_DTYPES = ("float64", "float32")
 KERNELS = ("auto", "torch")
+# every key of an estimator block the VT reads (`defaults`: a Hydra config file read raw)
+CONFIG_KEYS = (
+    "name", "defaults", "a_max_mps2", "accel_sigma_mps2", "costate", "leak_time_s",
+    "algebraic_gain", "solver", "auto_batch", "window_samples", "tol_mps", "use_true_state",
+    "missing_true_state", "metric", "gauss_newton_gain", "batch_network_dtype", "kernel",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,7 @@ class VTConfig:
         """Validated VTConfig from the estimator block (a_MAX [m/s^2], times [s]); ConfigError names
         a bad key."""
         cfg = config.to_plain(cfg)
+        config.no_unknown(cfg, CONFIG_KEYS, prefix)
         costate = config.choice(cfg, "costate", COSTATES, prefix)
         solver = config.choice(cfg, "solver", SOLVERS, prefix)
         metric = config.choice(cfg, "metric", METRICS, prefix, default=cls.metric)
