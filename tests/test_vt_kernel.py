@@ -210,3 +210,20 @@ def test_warm_up_compiles_the_types_the_kernel_passes(model):
     kernel.sequential(xt, ut, zt, np.ones((1, 3), bool), P, True, (0.9, 0.01, 0.01, 1, 1, 1))
     after = {f: len(getattr(vt_kernel, f).signatures) for f in before}
     assert after == before and min(before.values()) >= 1, (before, after)
+
+
+def test_copied_constants_equal_the_torch_models():
+    """vt_kernel copies four constants of the torch model (so that it imports no torch):
+    each equals its original."""
+    import inspect
+
+    from rotorwind.estimation import vt_kernel
+    from rotorwind.vehicle import aero, rotor
+
+    assert vt_kernel.EPS == aero._EPS
+    assert vt_kernel.INFLOW_TOL == rotor._INFLOW_TOL
+    assert (
+        vt_kernel.BISECT_STEPS == inspect.signature(rotor._bisect).parameters["iterations"].default
+    )
+    k, _ = aero.velocity_parameter(20.0, 1.5, 1.5)  # v_R = w_r: the floor on |v_R - w_r|
+    assert k == pytest.approx(20.0 / vt_kernel.THROUGH_MIN, rel=1e-15)

@@ -141,14 +141,10 @@ class VTConfig:
         return 0.0, self.algebraic_gain
 
 
-def _same_flights(v: torch.Tensor) -> bool:
-    """Whether every flight of a (B, N, m) batch has exactly the first one's values."""
+def _same_flights(v) -> bool:
+    """Whether every flight of a (B, N, m) batch (tensor or array) has exactly the first one's
+    values."""
     return bool((v == v[:1]).all())
-
-
-def _same_time_major(v: np.ndarray) -> bool:
-    """`_same_flights` of a time-major (N, B, m) array."""
-    return bool((v == v[:, :1]).all())
 
 
 def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
@@ -232,7 +228,7 @@ class VariationalEstimator:
         G is one reverse-mode VJP; where J is wanted anyway (its three rows are three reverse
         passes), G is J^T R^-1 r from those rows instead of a fourth pass: the same autograd
         derivatives, summed in another order (~1e-16 relative)."""
-        kernel = self._kernel() if model is None or model is self.model else None
+        kernel = self._kernel(model)
         if kernel is not None:  # g and J from the compiled model: J comes with every call
             g, J = self._kernel_jacobian(kernel, x, u, w)
             resid = z - g
@@ -272,7 +268,7 @@ class VariationalEstimator:
         if self.cfg.metric != "gauss_newton":
             return (None, None) if z is None else (None, None, None, None)
         w0 = torch.zeros(*x.shape[:-1], 3, dtype=x.dtype)
-        kernel = self._kernel() if model is None or model is self.model else None
+        kernel = self._kernel(model)
         if kernel is not None:
             g, J = self._kernel_jacobian(kernel, x, u, w0)
         else:
@@ -351,10 +347,11 @@ class VariationalEstimator:
         return (self.cfg.gauss_newton_gain * (P @ M)).numpy()
 
     # -- solvers -------------------------------------------------------------------------------
-    def _kernel(self):
-        """The compiled model (`vt_kernel.NetworkKernel`), or None: `kernel: torch`, a model
-        it does not reproduce, or numba missing."""
-        if self.cfg.kernel == "torch":
+    def _kernel(self, model=None):
+        """The compiled copy (`vt_kernel.NetworkKernel`) of the VT's model, or None:
+        `kernel: torch`, another model asked for (the torch path's float32 copy), a model it
+        does not reproduce, or numba missing."""
+        if self.cfg.kernel == "torch" or (model is not None and model is not self.model):
             return None
         return NetworkKernel.for_model(self.model)
 
@@ -370,7 +367,12 @@ class VariationalEstimator:
             held_time_major(v.detach().numpy(), valid) for v in (b.state, b.controls, b.meas)
         )
         shared, evals, pre_counts = None, B * N, np.zeros(3, dtype=np.int64)
-        if gauss_newton and B > 1 and _same_time_major(xs) and _same_time_major(us):
+        if (
+            gauss_newton
+            and B > 1
+            and _same_flights(xs.swapaxes(0, 1))
+            and _same_flights(us.swapaxes(0, 1))
+        ):
             # copies of one flight's state: the data-only metric once for all (as the torch path)
             shared, pre_counts = kernel.preconditioner(
                 np.ascontiguousarray(xs[:, 0]), np.ascontiguousarray(us[:, 0]), self.r_inv

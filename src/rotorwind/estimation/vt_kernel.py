@@ -1,14 +1,15 @@
-"""The network accelerometer model g_NN and its wind Jacobian, compiled (numba), for the
-batched VT (issue 14).
+"""The network accelerometer model g_NN and its wind Jacobian, compiled (numba), for both VT
+solvers (issue 14).
 
 The torch model (`nn_model.NetworkLoads` through `VehicleModel.specific_force`) costs ~435
 tensor operations forward and reverse per call: at 1000 flights a call is still mostly
 per-operation overhead (~12 us a flight-sample), and at large batches its arithmetic is
-memory-bound (~5 us).  This module evaluates the same function sample by sample in compiled
-loops: g at (x, u, w) and J = dg/dw in forward mode, each intermediate a dual number
-(value, d/du_r, d/dv_r, d/dw_r) in the air-relative velocity (the networks carry their
-derivatives in their two inputs), then J = -(dg/dv_r) R_bi.  One pass a sample, no graph, no
-temporaries.  It is a second implementation of the network model's force path, held to it by
+memory-bound (~5 us).  This module evaluates the same function in compiled loops: g at
+(x, u, w) and J = dg/dw in forward mode, each intermediate a dual number (value, d/du_r,
+d/dv_r, d/dw_r) in the air-relative velocity, then J = -(dg/dv_r) R_bi.  The per-sample
+physics runs sample by sample around the two network groups, which run layer by layer over
+the whole batch (BLAS for layer 2, one reverse pass per network for its d/d(inputs)).  It
+is a second implementation of the network model's force path, held to it by
 `tests/test_vt_kernel.py` (g and J against autograd, the batched VT against the torch
 sequential solver), and used only where it is that model: network loads with folded
 two-hidden-layer networks and the operating-point schedule (`NetworkKernel.for_model` returns
@@ -29,18 +30,15 @@ try:
 except ImportError:  # the VT falls back to the torch model (`kernel: auto`)
     numba = None
 
-EPS = 1e-6  # aero.flow's regularisation of |v_h| [m/s]
+# The torch model's own constants, copied (importing vehicle/ would import torch, which
+# `warm_up` avoids); tests/test_vt_kernel.py holds each to its original.
+EPS = 1e-6  # aero._EPS: the regularisation of |v_h| [m/s]
 INFLOW_TOL = 1e-13  # rotor._INFLOW_TOL
 THROUGH_MIN = 1e-3  # aero.velocity_parameter's floor on |v_R - w_r| [m/s]
-BISECT_STEPS = 80  # rotor._bisect
+BISECT_STEPS = 80  # rotor._bisect's iterations
 # prm: the model's scalars, by index
 MASS, RHO, AREA, DIAM, FS, VT, OMEGA, FLOOR, ITER, TURNED, V_LO, V_HI, M_POW = range(13)
 N_PRM = 13
-
-
-def available() -> bool:
-    """Whether numba is importable (the kernel is compiled on first use and cached on disk)."""
-    return numba is not None
 
 
 # error_model "numpy": IEEE division (inf/nan, as torch) instead of Python's ZeroDivisionError
@@ -225,7 +223,7 @@ def _terms(V, alpha, xs, prm, knots, inner, C3, Wt, f, out):
     if d[0] < dlo[0]:
         d = dlo
     m = int(prm[M_POW])
-    for i in range(4):  # features: T_i d^j (4 m), then T_i x_j (28), those some W row reads
+    for i in range(4):  # features: T_i d^j (4 m), then T_i x_j (28)
         Ti = T[i]
         pv = _const(1.0)
         for j in range(m):
@@ -249,20 +247,20 @@ def _terms(V, alpha, xs, prm, knots, inner, C3, Wt, f, out):
 
 
 @_jit
-def _newton_step(li, c0, mu2, muz, floor):
-    """One step of `rotor.solve_inflow` (c1 = 0), values only."""
+def _residual(li, c0, mu2, muz, floor):
+    """(F, d, d_raw, lam) of `rotor.solve_inflow`'s residual (c1 = 0), values only."""
     lam = li - muz
     d_raw = math.sqrt(mu2 + lam * lam)
     d = max(d_raw, floor)
-    F = 2 * li * d - c0
-    act = 1.0 if d_raw > floor else 0.0
-    return li - F / (2 * d + 2 * li * lam / d * act)
+    return 2 * li * d - c0, d, d_raw, lam
 
 
 @_jit
-def _residual(li, c0, mu2, muz, floor):
-    lam = li - muz
-    return 2 * li * max(math.sqrt(mu2 + lam * lam), floor) - c0
+def _newton_step(li, c0, mu2, muz, floor):
+    """One step of `rotor.solve_inflow` (c1 = 0), values only."""
+    F, d, d_raw, lam = _residual(li, c0, mu2, muz, floor)
+    act = 1.0 if d_raw > floor else 0.0
+    return li - F / (2 * d + 2 * li * lam / d * act)
 
 
 @_jit
@@ -273,12 +271,12 @@ def _inflow(c0, mu2, muz, floor, iterations):
     li = li + max(muz[0], 0.0)
     for _ in range(iterations):
         li = _newton_step(li, c0[0], mu2[0], muz[0], floor)
-    if abs(_residual(li, c0[0], mu2[0], muz[0], floor)) > INFLOW_TOL * (1 + abs(c0[0])):
+    if abs(_residual(li, c0[0], mu2[0], muz[0], floor)[0]) > INFLOW_TOL * (1 + abs(c0[0])):
         h = c0[0] / (2 * floor)
         lo, hi = min(h, 0.0), max(h, 0.0)
         for _ in range(BISECT_STEPS):
             mid = (lo + hi) / 2
-            if _residual(mid, c0[0], mu2[0], muz[0], floor) < 0:
+            if _residual(mid, c0[0], mu2[0], muz[0], floor)[0] < 0:
                 lo = mid
             else:
                 hi = mid
@@ -473,22 +471,22 @@ def _eval(x, u, w, tables, work, res, counts):
 
 @_jit
 def _inverse_metric(J, r_inv, P):
-    """P = K0^-1, K0 = r_inv J^T J (3 x 3, J row-major in J[0:9]): the gauss_newton metric."""
-    K = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            K[i, j] = r_inv * (J[i] * J[j] + J[3 + i] * J[3 + j] + J[6 + i] * J[6 + j])
-    c00 = K[1, 1] * K[2, 2] - K[1, 2] * K[2, 1]
-    c01 = K[1, 2] * K[2, 0] - K[1, 0] * K[2, 2]
-    c02 = K[1, 0] * K[2, 1] - K[1, 1] * K[2, 0]
-    det = K[0, 0] * c00 + K[0, 1] * c01 + K[0, 2] * c02
-    P[0, 0], P[1, 0], P[2, 0] = c00 / det, c01 / det, c02 / det
-    P[0, 1] = (K[0, 2] * K[2, 1] - K[0, 1] * K[2, 2]) / det
-    P[1, 1] = (K[0, 0] * K[2, 2] - K[0, 2] * K[2, 0]) / det
-    P[2, 1] = (K[0, 1] * K[2, 0] - K[0, 0] * K[2, 1]) / det
-    P[0, 2] = (K[0, 1] * K[1, 2] - K[0, 2] * K[1, 1]) / det
-    P[1, 2] = (K[0, 2] * K[1, 0] - K[0, 0] * K[1, 2]) / det
-    P[2, 2] = (K[0, 0] * K[1, 1] - K[0, 1] * K[1, 0]) / det
+    """P = K0^-1, K0 = r_inv J^T J (3 x 3, J row-major in J[0:9]): the gauss_newton metric,
+    by its adjugate (K0 symmetric; on scalars: this runs for every flight at every step)."""
+    k00 = r_inv * (J[0] * J[0] + J[3] * J[3] + J[6] * J[6])
+    k01 = r_inv * (J[0] * J[1] + J[3] * J[4] + J[6] * J[7])
+    k02 = r_inv * (J[0] * J[2] + J[3] * J[5] + J[6] * J[8])
+    k11 = r_inv * (J[1] * J[1] + J[4] * J[4] + J[7] * J[7])
+    k12 = r_inv * (J[1] * J[2] + J[4] * J[5] + J[7] * J[8])
+    k22 = r_inv * (J[2] * J[2] + J[5] * J[5] + J[8] * J[8])
+    c00, c01, c02 = k11 * k22 - k12 * k12, k12 * k02 - k01 * k22, k01 * k12 - k11 * k02
+    det = k00 * c00 + k01 * c01 + k02 * c02
+    P[0, 0], P[0, 1], P[0, 2] = c00 / det, c01 / det, c02 / det
+    P[1, 0], P[2, 0] = P[0, 1], P[0, 2]
+    P[1, 1] = (k00 * k22 - k02 * k02) / det
+    P[1, 2] = (k02 * k01 - k00 * k12) / det
+    P[2, 1] = P[1, 2]
+    P[2, 2] = (k00 * k11 - k01 * k01) / det
 
 
 @_jit
@@ -608,6 +606,9 @@ class NetworkKernel:
         loads = getattr(model, "loads", None)
         if numba is None or not isinstance(loads, NetworkLoads):
             return None
+        memo = getattr(loads, "_kernel", None)
+        if memo is not None:  # False: looked at, not reproducible
+            return memo or None
         if not isinstance(loads.schedule, OperatingSchedule):
             return None
         coefs = getattr(loads.coefs, "_coefs", loads.coefs)
@@ -616,11 +617,10 @@ class NetworkKernel:
             fused(g, tuple(FORCE_OUTPUTS)) is None for g in ("rotor", "shroud")
         ):
             return None
-        if getattr(loads, "_kernel", None) is None:
-            try:
-                loads._kernel = cls(model)
-            except ValueError:  # a layout `_net_batch` is not written for: the torch path
-                loads._kernel = False
+        try:
+            loads._kernel = cls(model)
+        except ValueError:  # a layout `_net_batch` is not written for: the torch path
+            loads._kernel = False
         return loads._kernel or None
 
     def work(self, M: int):
