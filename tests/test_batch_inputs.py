@@ -1,5 +1,6 @@
 """stack_logs on a batch whose logs share t and meta (the batched VT's noisy copies): the
-shared objects are checked once, every log's own arrays still each time."""
+shared objects are checked once, every log's own arrays still each time; arrays all the logs
+share are one expanded view; the validity mask is exact."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from rotorwind.errors import LogFormatError
-from rotorwind.estimation.base import stack_logs
+from rotorwind.estimation.base import _finite_rows, stack_logs
 from tests.test_log import make_log
 
 
@@ -49,3 +50,23 @@ def test_a_log_with_its_own_time_axis_is_compared():
     logs[3] = dataclasses.replace(logs[3], t=logs[3].t + 1e-3)
     with pytest.raises(LogFormatError, match="log 3 differs"):
         stack_logs(logs, "state", "accel")
+
+
+def test_arrays_every_log_shares_stack_as_one_read_only_view():
+    shared = copies()  # one state array, each log its own accel
+    b = stack_logs(shared, "state", "accel")
+    assert b.state.stride(0) == 0 and b.meas.stride(0) != 0
+    np.testing.assert_array_equal(b.state.numpy(), np.stack([lg.state for lg in shared]))
+    with pytest.raises(RuntimeError):  # in-place writes refused: the logs' arrays are safe
+        b.state.add_(1.0)
+    one = stack_logs(shared[:1], "state", "accel")  # a single log is copied
+    assert not np.shares_memory(one.state.numpy(), shared[0].state)
+
+
+def test_valid_rows_exact_where_a_row_sum_overflows():
+    a = np.zeros((2, 5, 3))
+    a[0, 1] = (1e308, 1e308, -1e308)  # finite entries, overflowing sum
+    a[0, 2, 1], a[1, 3, 0], a[1, 4, 2] = np.nan, np.inf, -np.inf
+    expected = np.isfinite(a).all(-1)
+    np.testing.assert_array_equal(_finite_rows(a), expected)
+    assert expected[0, 1] and not expected[0, 2]

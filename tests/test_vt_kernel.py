@@ -6,6 +6,7 @@ metrics, shared and per-flight metric passes and the out-of-box counts included.
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -16,7 +17,12 @@ from rotorwind.errors import ConfigError
 from rotorwind.estimation.base import hold_last, stack_logs
 from rotorwind.estimation.nn_model import network_model, wind_jacobian
 from rotorwind.estimation.vt import VariationalEstimator, VTConfig
-from rotorwind.estimation.vt_kernel import NetworkKernel, held_time_major, tanh_inplace
+from rotorwind.estimation.vt_kernel import (
+    NetworkKernel,
+    held_time_major,
+    same_flights,
+    tanh_inplace,
+)
 from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
 from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.vehicle.params import default_vehicle
@@ -66,8 +72,17 @@ def test_held_time_major_is_hold_last_transposed():
     valid[2] = False  # never valid
     valid[3, -2:] = False  # invalid end
     v[~valid] = np.nan
+    v[3, 1, 2], v[0, 1, 0] = np.inf, -np.inf  # held as nan_to_num makes them (hold_last's end)
     ref = hold_last(torch.from_numpy(v), torch.from_numpy(valid)).numpy()
     assert np.array_equal(held_time_major(v, valid), ref.transpose(1, 0, 2))
+    assert np.isfinite(ref).all() and ref[3, 1, 2] == np.finfo(float).max
+
+
+def test_same_flights_finds_any_difference():
+    a = np.ones((5, 4, 3))
+    assert same_flights(a) and same_flights(a[:, :1].copy())
+    a[4, 3, 2] = 1.0 + 1e-15  # the last entry of the last flight
+    assert not same_flights(a)
 
 
 def test_force_and_jacobian_equal_autograd(model):
@@ -159,6 +174,27 @@ def test_copies_on_one_state_share_the_metric_pass(model):
     for a, b in zip(shared, own, strict=True):
         assert np.abs(a.wind - b.wind).max() < 1e-9  # one flight alone: the parallel solver
     assert np.abs(shared[1].wind - shared[0].wind).max() > 1e-4  # the copies differ
+
+
+def test_copies_sharing_their_state_arrays_are_read_once(model):
+    """Noisy copies sharing their true-state and control arrays (`bench.noisy_copies`) stack as
+    expanded views, and the kernel reads the one state for all: the winds of materialised
+    copies."""
+    log = short_flight(0.5, {"mean_mps": [1.0, 1.0, -1.0]}, noise=True, seed=4)
+    rng = np.random.default_rng(1)
+    views = [
+        dataclasses.replace(log, accel=log.accel + rng.normal(0.0, 0.05, log.accel.shape))
+        for _ in range(3)
+    ]
+    own = [copy.deepcopy(v) for v in views]
+    b = stack_logs(views, "state_true", "accel")
+    assert b.state.stride(0) == 0 and b.controls.stride(0) == 0
+    a = _vt(model).estimate_batch(b)
+    c = _vt(model).estimate_batch(stack_logs(own, "state_true", "accel"))
+    for x, y in zip(a, c, strict=True):
+        np.testing.assert_array_equal(x.wind, y.wind)  # the same arithmetic, bit for bit
+        assert x.diagnostics["residual_rms_mps2"] == y.diagnostics["residual_rms_mps2"]
+    assert np.abs(a[1].wind - a[0].wind).max() > 1e-4  # the copies differ
 
 
 def test_kernel_key_checked():

@@ -85,6 +85,7 @@ class Batch:
 
     t: np.ndarray  # (N,)
     dt: float
+    # (B, N, m): an expanded (stride-0) view where all flights share one array (`stack_logs`)
     state: torch.Tensor  # (B, N, 12) state the model is evaluated at
     controls: torch.Tensor  # (B, N, 4)
     meas: torch.Tensor  # (B, N, m) the measurement each estimator fits
@@ -131,19 +132,51 @@ def stack_logs(
         if log.t is not t and (log.t.shape != t.shape or not np.allclose(log.t, t, 0, 1e-9)):
             raise LogFormatError(f"batched logs must share one time axis; log {j} differs")
 
-    def cat(name):
-        return torch.as_tensor(np.stack([_field(log, name) for log in logs]), dtype=torch.float64)
-
-    state, controls, meas = cat(state_field), cat("controls"), cat(meas_field)
-    valid = (
-        torch.isfinite(state).all(-1)
-        & torch.isfinite(controls).all(-1)
-        & torch.isfinite(meas).all(-1)
-    )
+    fields = [_stacked([_field(log, name) for log in logs]) for name in (state_field, "controls")]
+    fields.append(_stacked([_field(log, meas_field) for log in logs]))
+    valid = np.ones((len(logs), t.size), dtype=bool)
+    for a in fields:
+        valid &= _finite_rows(a)
+    state, controls, meas = (_tensor(a, len(logs)) for a in fields)
     x0 = None
     if initial_field is not None and all(getattr(lg, initial_field) is not None for lg in logs):
-        x0 = cat(initial_field)[:, 0]
-    return Batch(t.copy(), dt, state, controls, meas, valid, x0)
+        x0 = torch.from_numpy(
+            np.stack([getattr(lg, initial_field)[0] for lg in logs]).astype(float)
+        )
+    return Batch(t.copy(), dt, state, controls, meas, torch.from_numpy(valid), x0)
+
+
+def _stacked(arrays: list[np.ndarray]) -> np.ndarray:
+    """(B, N, m) float64 of the logs' (N, m) arrays, or the one (1, N, m) array that all of
+    them are (noisy copies of one flight share their true state and controls: not copied;
+    expanded views refuse in-place writes, so the logs' arrays cannot be changed through it)."""
+    first = arrays[0]
+    if len(arrays) > 1 and all(a is first for a in arrays):
+        one = np.asarray(first, dtype=float)
+        # torch shares a writable array's memory; a read-only one (a loaded log) is copied
+        return (one if one.flags.writeable else one.copy())[None]
+    return np.stack(arrays).astype(float, copy=False)
+
+
+def _tensor(a: np.ndarray, B: int) -> torch.Tensor:
+    """The batch's (B, N, m) tensor of a `_stacked` array: one shared (1, N, m) array as an
+    expanded view (stride 0 over the flights; every estimator reads the batch through
+    `hold_last` or `vt_kernel.held_time_major`, which copy)."""
+    return torch.from_numpy(a).expand(B, -1, -1)
+
+
+def _finite_rows(a: np.ndarray) -> np.ndarray:
+    """(B, N) whether each sample's row of a (B, N, m) array is all finite.  A row's sum is
+    finite only if every entry is (NaN and inf propagate); the few rows whose sum is not
+    (a dropout, or an overflowing sum) are checked entry by entry.  One BLAS pass: 0.1 s at
+    1000 x 5001 x 12, where an element-wise isfinite and a row reduction took 1.1 s."""
+    B, N, m = a.shape
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflowing sum is checked below
+        ok = np.isfinite(a.reshape(B * N, m) @ np.ones(m)).reshape(B, N)
+    bad = ~ok
+    if bad.any():
+        ok[bad] = np.isfinite(a[bad]).all(-1)
+    return ok
 
 
 def hold_last(x: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:

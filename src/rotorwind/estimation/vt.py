@@ -44,7 +44,7 @@ from ..errors import RotorwindError
 from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian, with_float32_networks
-from .vt_kernel import NetworkKernel, add_counts, held_time_major
+from .vt_kernel import NetworkKernel, add_counts, held_time_major, same_flights
 
 COSTATES = ("literal", "leaky", "algebraic")
 # Sweeps after which a window sample's linearisation is taken afresh at its trajectory (the
@@ -145,6 +145,11 @@ def _same_flights(v) -> bool:
     """Whether every flight of a (B, N, m) batch (tensor or array) has exactly the first one's
     values."""
     return bool((v == v[:1]).all())
+
+
+def _shared_view(v: torch.Tensor) -> bool:
+    """Whether a (B, N, m) batch tensor is one flight's array expanded over B > 1 flights."""
+    return v.shape[0] > 1 and v.stride(0) == 0
 
 
 def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
@@ -363,16 +368,17 @@ class VariationalEstimator:
         rho, beta = self.cfg.recursion(b.dt)
         gauss_newton = self.cfg.metric == "gauss_newton"
         valid = b.valid.numpy()
-        xs, us, zs = (
-            held_time_major(v.detach().numpy(), valid) for v in (b.state, b.controls, b.meas)
-        )
+        # one state and controls shared by all flights (`stack_logs`' expanded views) and the
+        # same dropouts: held once, (N, 1, m), and broadcast by the kernel
+        one = _shared_view(b.state) and _shared_view(b.controls) and _same_flights(valid)
+        xs, us = (
+            held_time_major(v.detach().numpy()[:1], valid[:1]) if one else
+            held_time_major(v.detach().numpy(), valid)
+            for v in (b.state, b.controls)
+        )  # fmt: skip
+        zs = held_time_major(b.meas.detach().numpy(), valid)
         shared, evals, pre_counts = None, B * N, np.zeros(3, dtype=np.int64)
-        if (
-            gauss_newton
-            and B > 1
-            and _same_flights(xs.swapaxes(0, 1))
-            and _same_flights(us.swapaxes(0, 1))
-        ):
+        if gauss_newton and B > 1 and (one or (same_flights(xs) and same_flights(us))):
             # copies of one flight's state: the data-only metric once for all (as the torch path)
             shared, pre_counts = kernel.preconditioner(
                 np.ascontiguousarray(xs[:, 0]), np.ascontiguousarray(us[:, 0]), self.r_inv
@@ -381,9 +387,9 @@ class VariationalEstimator:
         elif gauss_newton:
             evals += B * N
         coef = (rho, beta, b.dt, self.cfg.a_max, self.cfg.gauss_newton_gain, self.r_inv)
-        out, resid, counts = kernel.sequential(xs, us, zs, valid, shared, gauss_newton, coef)
+        out, rnorm, counts = kernel.sequential(xs, us, zs, valid, shared, gauss_newton, coef)
         add_counts(getattr(self.model.loads, "envelope", None), evals, counts + pre_counts)
-        return out, np.linalg.norm(resid, axis=-1), {"sweeps": N, "kernel": "numba"}
+        return out, rnorm, {"sweeps": N, "kernel": "numba"}
 
     def _sequential(self, b: Batch, x, u, z):
         B, N = b.valid.shape

@@ -499,28 +499,43 @@ def _preconditioner(x, u, r_inv, tables, work, P, counts):
 
 
 @_jit
-def _vt_sequential(x, u, z, valid, P_shared, metric, coef, tables, work, out, resid, counts):
+def _rows(a, buf):
+    """A step's (B, m) inputs: a itself, or its one row (flights sharing one state) copied
+    into buf (B, m)."""
+    if a.shape[0] == buf.shape[0]:
+        return a
+    for b in range(buf.shape[0]):
+        for j in range(buf.shape[1]):
+            buf[b, j] = a[0, j]
+    return buf
+
+
+@_jit
+def _vt_sequential(x, u, z, valid, P_shared, metric, coef, tables, work, out, rnorm, counts):
     """The VT's sequential recursion (`VariationalEstimator._sequential`) over B flights, step
-    by step (time-major arrays: x (N, B, 12), u (N, B, 4), z (N, B, 3), valid (N, B)): w
-    entering each sample into out (N, B, 3), the residual z - g into resid.  coef = (rho,
-    beta, dt, a_max, kappa, r_inv); metric 1 (gauss_newton): the forcing kappa K0^-1 G with
-    K0^-1 from P_shared (1, N, 3, 3) when given (flights sharing one state), else from each
-    flight's J at zero wind; metric 0 (gradient): G = J^T R^-1 r."""
+    by step (time-major arrays: x (N, B, 12), u (N, B, 4), z (N, B, 3), valid (N, B); x and u
+    (N, 1, m) where all flights share them): w entering each sample into out (N, B, 3), the
+    residual's norm |z - g| into rnorm (N, B).  coef = (rho, beta, dt, a_max, kappa, r_inv);
+    metric 1 (gauss_newton): the forcing kappa K0^-1 G with K0^-1 from P_shared (1, N, 3, 3)
+    when given (flights sharing one state), else from each flight's J at zero wind; metric 0
+    (gradient): G = J^T R^-1 r."""
     rho, beta, dt, a_max, kappa, r_inv = coef
     N, B = valid.shape
     lam, w, w0 = np.zeros((B, 3)), np.zeros((B, 3)), np.zeros((B, 3))
     res, res0 = np.empty((B, 12)), np.empty((B, 12))
+    xb, ub = np.empty((B, 12)), np.empty((B, 4))
     P = np.empty((3, 3))
     shared = P_shared.shape[0] > 0
     for n in range(N):
         out[n] = w
-        _eval(x[n], u[n], w, tables, work, res, counts)
+        xn, un = _rows(x[n], xb), _rows(u[n], ub)
+        _eval(xn, un, w, tables, work, res, counts)
         if metric == 1 and not shared:
-            _eval(x[n], u[n], w0, tables, work, res0, counts)
+            _eval(xn, un, w0, tables, work, res0, counts)
         for b in range(B):
             rb = res[b]
             r0, r1, r2 = z[n, b, 0] - rb[0], z[n, b, 1] - rb[1], z[n, b, 2] - rb[2]
-            resid[n, b, 0], resid[n, b, 1], resid[n, b, 2] = r0, r1, r2
+            rnorm[n, b] = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
             r0, r1, r2 = r_inv * r0, r_inv * r1, r_inv * r2
             G0 = r0 * rb[3] + r1 * rb[6] + r2 * rb[9]
             G1 = r0 * rb[4] + r1 * rb[7] + r2 * rb[10]
@@ -657,26 +672,27 @@ class NetworkKernel:
 
     def sequential(self, x, u, z, valid, P_shared, gauss_newton: bool, coef):
         """The VT's sequential recursion over B flights of N samples (`_vt_sequential`): x, u,
-        z time-major (N, B, m) numpy (`held_time_major`), valid (B, N).  Returns (w entering
-        each sample (B, N, 3), residual z - g (B, N, 3), outside-box counts)."""
+        z time-major (N, B, m) numpy (`held_time_major`; x and u may be (N, 1, m), one state
+        shared by all flights), valid (B, N).  Returns (w entering
+        each sample (B, N, 3), the residual's norm |z - g| (B, N), outside-box counts)."""
         x, u, z = (np.ascontiguousarray(a, dtype=float) for a in (x, u, z))
         ok = np.ascontiguousarray(np.swapaxes(valid, 0, 1), dtype=np.bool_)
         N, B = ok.shape
         # compiled loops do not check bounds: a wrong shape here would write past the arrays
         for name, a, m in (("x", x, 12), ("u", u, 4), ("z", z, 3)):
-            if a.shape != (N, B, m):
+            if a.shape != (N, B, m) and (name == "z" or a.shape != (N, 1, m)):
                 raise ValueError(f"{name}: expected time-major ({N}, {B}, {m}), got {a.shape}")
         if P_shared is not None and np.shape(P_shared) != (N, 3, 3):
             raise ValueError(f"P_shared: expected ({N}, 3, 3), got {np.shape(P_shared)}")
-        out, resid = np.empty((N, B, 3)), np.empty((N, B, 3))
+        out, rnorm = np.empty((N, B, 3)), np.empty((N, B))
         counts = np.zeros(3, dtype=np.int64)
         P = np.zeros((0, N, 3, 3)) if P_shared is None else np.ascontiguousarray(P_shared[None])
         coef = tuple(float(c) for c in coef)
         _vt_sequential(
-            x, u, z, ok, P, int(gauss_newton), coef, self.tables, self.work(B), out, resid,
+            x, u, z, ok, P, int(gauss_newton), coef, self.tables, self.work(B), out, rnorm,
             counts,
         )  # fmt: skip
-        return np.swapaxes(out, 0, 1), np.swapaxes(resid, 0, 1), counts
+        return np.swapaxes(out, 0, 1), rnorm.T, counts
 
 
 def warm_up() -> bool:
@@ -707,25 +723,64 @@ def warm_up() -> bool:
     P, _ = kernel.preconditioner(x, u, 1.0)
     xt, ut, zt = x[:, None].copy(), u[:, None].copy(), z((2, 1, 3))
     kernel.sequential(xt, ut, zt, np.ones((1, 2), bool), P, True, (0.9, 0.01, 0.01, 1, 1, 1))
+    same_flights(held_time_major(x[:, None], np.ones((2, 1), bool)))
     return True
+
+
+# steps a flight's rows are copied in at a time: its 256 x 12 doubles stay in cache while
+# they are scattered to the time-major rows (measured 1000 x 5001 x 12: 0.39 s against 0.42
+# flight-major and 0.85 for numpy's transposed copy)
+HOLD_BLOCK = 256
+_BIG = float(np.finfo(float).max)
+
+
+@_jit
+def _hold_transpose(v, valid, first, out):
+    """`held_time_major`'s loop: out[n, b] = v[b, last valid n' <= n (first valid one before
+    it)], non-finite values as `np.nan_to_num` makes them."""
+    B, N, m = v.shape
+    last = first.copy()
+    for n0 in range(0, N, HOLD_BLOCK):
+        n1 = min(N, n0 + HOLD_BLOCK)
+        for b in range(B):
+            src = last[b]
+            for n in range(n0, n1):
+                if valid[b, n]:
+                    src = n
+                for j in range(m):
+                    a = v[b, src, j]
+                    if not math.isfinite(a):
+                        a = 0.0 if a != a else (_BIG if a > 0 else -_BIG)
+                    out[n, b, j] = a
+            last[b] = src
 
 
 def held_time_major(v: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """`base.hold_last` (invalid samples replaced by the last valid one, the first valid one
-    before it; NaN -> 0) of (B, N, m) v, laid out time-major (N, B, m): one gather, where
-    hold_last and a transposed copy were three passes over the batch (0.5 GB at the bench's
-    1000 x 5001 states)."""
-    B, N = valid.shape
-    if valid.all():  # nothing to hold: a transposed copy (3x faster than the gather)
-        out = np.ascontiguousarray(v.transpose(1, 0, 2))
-    else:
-        idx = np.where(valid, np.arange(N), 0)
-        np.maximum.accumulate(idx, axis=1, out=idx)
-        first = valid.argmax(axis=1)
-        idx = np.where(np.cumsum(valid, axis=1) == 0, first[:, None], idx)
-        out = v[np.arange(B)[None, :], idx.T]  # (N, B, m)
-    # nan_to_num's own passes (isposinf, isneginf) only where there is something to replace
-    return out if np.isfinite(out).all() else np.nan_to_num(out, copy=False)
+    before it; NaN -> 0) of (B, N, m) v, laid out time-major (N, B, m), in one compiled pass
+    (numpy's gather, isfinite check and transposed copy were 2.9 s of the bench's 1000 x
+    5001-sample batch, this is ~0.7 s)."""
+    v = np.ascontiguousarray(v, dtype=float)
+    valid = np.ascontiguousarray(valid, dtype=np.bool_)
+    B, N, m = v.shape
+    if valid.shape != (B, N):
+        raise ValueError(f"valid: expected ({B}, {N}), got {valid.shape}")
+    out = np.empty((N, B, m))
+    _hold_transpose(v, valid, valid.argmax(axis=1), out)
+    return out
+
+
+@_jit
+def same_flights(a) -> bool:
+    """Whether every flight of a time-major (N, B, m) batch has exactly the first one's values
+    (stops at the first difference: distinct flights are told apart at once)."""
+    N, B, m = a.shape
+    for n in range(N):
+        for b in range(1, B):
+            for j in range(m):
+                if a[n, b, j] != a[n, 0, j]:
+                    return False
+    return True
 
 
 def _plan_arrays(W: np.ndarray):
