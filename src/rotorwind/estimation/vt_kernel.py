@@ -264,24 +264,33 @@ def _newton_step(li, c0, mu2, muz, floor):
 
 
 @_jit
-def _inflow(c0, mu2, muz, floor, iterations):
-    """lambda_i as a dual: `rotor.solve_inflow` with thrust coefficient c0 (c1 = 0)."""
-    sg = c0[0] + 1e-12
-    li = math.sqrt(abs(c0[0]) / 2 + 1e-6) * (1.0 if sg > 0 else (-1.0 if sg < 0 else 0.0))
-    li = li + max(muz[0], 0.0)
-    for _ in range(iterations):
-        li = _newton_step(li, c0[0], mu2[0], muz[0], floor)
-    if abs(_residual(li, c0[0], mu2[0], muz[0], floor)[0]) > INFLOW_TOL * (1 + abs(c0[0])):
-        h = c0[0] / (2 * floor)
+def _inflow_start(c0, muz):
+    """`rotor.solve_inflow`'s starting lambda_i (values)."""
+    sg = c0 + 1e-12
+    li = math.sqrt(abs(c0) / 2 + 1e-6) * (1.0 if sg > 0 else (-1.0 if sg < 0 else 0.0))
+    return li + max(muz, 0.0)
+
+
+@_jit
+def _inflow_fallback(li, c0, mu2, muz, floor):
+    """`rotor.solve_inflow`'s bisection where its Newton iterations left a residual (values)."""
+    if abs(_residual(li, c0, mu2, muz, floor)[0]) > INFLOW_TOL * (1 + abs(c0)):
+        h = c0 / (2 * floor)
         lo, hi = min(h, 0.0), max(h, 0.0)
         for _ in range(BISECT_STEPS):
             mid = (lo + hi) / 2
-            if _residual(mid, c0[0], mu2[0], muz[0], floor)[0] < 0:
+            if _residual(mid, c0, mu2, muz, floor)[0] < 0:
                 lo = mid
             else:
                 hi = mid
         li = (lo + hi) / 2
-    # the differentiable last step from the converged li (a constant)
+    return li
+
+
+@_jit
+def _inflow_last(li, c0, mu2, muz, floor):
+    """lambda_i as a dual: `rotor.solve_inflow`'s differentiable last step from the converged
+    li (a constant), thrust coefficient c0 (c1 = 0)."""
     L = _const(li)
     lam = _sub(L, muz)
     d_raw = _sqrt(_add(mu2, _mul(lam, lam)))
@@ -372,11 +381,10 @@ def _front(x, u, w, prm, knots, inner, C3, Wt, tmp, f, S, Rv):
 
 
 @_jit
-def _middle(prm, box, S, Rv, nn):
-    """One sample from the rotor networks' columns nn (3, 4) to the shroud networks' inputs:
-    the rotor coefficients, the inflow, V_f and k (duals into S); the out-of-box flags (1
-    alpha, 2 k, 4 gamma)."""
-    cb, sb, V = _dual(S, S_CB), _dual(S, S_SB), _dual(S, S_V)
+def _rotor_coefs(S, nn):
+    """One sample's rotor force coefficients (duals into S) from the rotor networks' columns
+    nn (3, 4) and the schedule's terms."""
+    cb, sb = _dual(S, S_CB), _dual(S, S_SB)
     fx = _add(_dual(nn, 0), _dual(S, S_A))
     fy = _add(_dual(nn, 1), _dual(S, S_A + 1))
     fz = _add(_dual(nn, 2), _dual(S, S_A + 2))
@@ -385,14 +393,22 @@ def _middle(prm, box, S, Rv, nn):
     _put(S, S_C, _add(bx, _dual(S, S_B)))
     _put(S, S_C + 1, _add(by, _dual(S, S_B + 1)))
     _put(S, S_C + 2, cz)
-    # inflow and the shroud's velocity parameter (aero.velocity_parameter)
+
+
+@_jit
+def _middle(prm, box, S, Rv, li):
+    """One sample from its converged inflow li (a value) to the shroud networks' inputs: the
+    inflow as a dual, V_f and k (duals into S); the out-of-box flags (1 alpha, 2 k, 4
+    gamma)."""
+    V = _dual(S, S_V)
+    cz = _dual(S, S_C + 2)
     ur, vr, wr = (Rv[9], 1.0, 0.0, 0.0), (Rv[10], 0.0, 1.0, 0.0), (Rv[11], 0.0, 0.0, 1.0)
     vt = prm[VT]
     mu2 = _add(_mul(ur, ur), _mul(vr, vr))
     vt2 = vt * vt
     mu2 = (mu2[0] / vt2, mu2[1] / vt2, mu2[2] / vt2, mu2[3] / vt2)
     muz = (wr[0] / vt, 0.0, 0.0, 1.0 / vt)
-    vR = _scale(vt, _inflow(cz, mu2, muz, prm[FLOOR], int(prm[ITER])))
+    vR = _scale(vt, _inflow_last(li, cz, mu2, muz, prm[FLOOR]))
     diff = _sub(vR, wr)
     sg = 1.0 if diff[0] > 0 else (-1.0 if diff[0] < 0 else 0.0)
     through = _scale(sg, diff) if abs(diff[0]) >= THROUGH_MIN else _const(THROUGH_MIN)
@@ -460,8 +476,25 @@ def _eval(x, u, w, tables, work, res, counts):
         for e in range(4):
             NA[m, e], NB[m, e] = S[m, S_AL, e], S[m, S_GA, e]
     _net_batch(NA, NB, *rot, H1, H2, G1, NN)
+    # the inflow's values by rows (c0, mu^2, mu_z, lambda_i) over all samples: the Newton
+    # iterations innermost over the samples vectorise (one sample's are a chain of
+    # dependent divisions and square roots: 0.4 us a sample of 3.7)
+    LI = np.empty((4, M))
+    vt, floor, iters = prm[VT], prm[FLOOR], int(prm[ITER])
+    vt2 = vt * vt
     for m in range(M):
-        _count(_middle(prm, box, S[m], Rv[m], NN[m]), counts)
+        _rotor_coefs(S[m], NN[m])
+        LI[0, m] = S[m, S_C + 2, 0]
+        LI[1, m] = (Rv[m, 9] * Rv[m, 9] + Rv[m, 10] * Rv[m, 10]) / vt2
+        LI[2, m] = Rv[m, 11] / vt
+    for m in range(M):
+        LI[3, m] = _inflow_start(LI[0, m], LI[2, m])
+    for _ in range(iters):
+        for m in range(M):
+            LI[3, m] = _newton_step(LI[3, m], LI[0, m], LI[1, m], LI[2, m], floor)
+    for m in range(M):
+        li = _inflow_fallback(LI[3, m], LI[0, m], LI[1, m], LI[2, m], floor)
+        _count(_middle(prm, box, S[m], Rv[m], li), counts)
         for e in range(4):
             NB[m, e] = S[m, S_KP, e]
     _net_batch(NA, NB, *shr, H1, H2, G1, NN)
