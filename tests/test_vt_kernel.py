@@ -234,16 +234,21 @@ def test_wrong_shapes_refused_before_the_compiled_loops(model):
 def test_warm_up_compiles_the_types_the_kernel_passes(model):
     """warm_up's dummy tables have the real tables' types: after it, the real kernel's entry
     points have no signature warm_up did not compile (each new one would be a compile)."""
-    from rotorwind.estimation import vt_kernel
+    from rotorwind.estimation import vt, vt_kernel
 
     assert vt_kernel.warm_up()
-    before = {f: len(getattr(vt_kernel, f).signatures) for f in ("_eval", "_vt_sequential")}
+    names = ("_eval", "_vt_sequential", "_hold_transpose", "same_flights", "recursion_one")
+    before = {f: len(getattr(vt_kernel, f).signatures) for f in names}
     kernel = NetworkKernel.for_model(model)
     x, u, w = _states(3)
     kernel.jacobian(x, u, w)
     P, _ = kernel.preconditioner(x, u, 400.0)
     xt, ut, zt = x[:, None].copy(), u[:, None].copy(), w[:, None].copy()
     kernel.sequential(xt, ut, zt, np.ones((1, 3), bool), P, True, (0.9, 0.01, 0.01, 1, 1, 1))
+    same_flights(held_time_major(x[None], np.ones((1, 3), bool)))
+    # the single-flight solver's call: its validity column a strided view, as in _parallel
+    ok = np.ones((1, 3, 1), bool)
+    vt._recursion_one(w, P, w, ok[0, :, 0], w[0], w[1], 0.9, 0.01, 0.01, 1.0)
     after = {f: len(getattr(vt_kernel, f).signatures) for f in before}
     assert after == before and min(before.values()) >= 1, (before, after)
 

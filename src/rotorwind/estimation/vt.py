@@ -44,7 +44,7 @@ from ..errors import RotorwindError
 from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian, with_float32_networks
-from .vt_kernel import NetworkKernel, add_counts, held_time_major, same_flights
+from .vt_kernel import NetworkKernel, add_counts, held_time_major, recursion_one, same_flights
 
 COSTATES = ("literal", "leaky", "algebraic")
 # Sweeps after which a window sample's linearisation is taken afresh at its trajectory (the
@@ -160,33 +160,21 @@ def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
 
 
 def _recursion_one(G, M, w_bar, ok, lam, w, rho, beta, dt, a_max):
-    """`VariationalEstimator._recursion` for a single flight on Python floats: the same
-    arithmetic without numpy's ~1 us per call on 3-vectors (the batched-vs-single test checks
-    the two paths against each other).  The linearised forcing beta (G + M (w - w_bar)) is
-    c + B w with c = beta (G - M w_bar) and B = beta M, formed for the window at once: 12
-    numbers a sample in the loop, unpacked from one list (~2x faster than indexing)."""
+    """`VariationalEstimator._recursion` for a single flight, compiled
+    (`vt_kernel.recursion_one`; the same arithmetic on scalars, without numpy's ~1 us per
+    call on 3-vectors; the batched-vs-single test checks the two paths against each other).
+    The linearised forcing beta (G + M (w - w_bar)) is c + B w with c = beta (G - M w_bar) and
+    B = beta M, formed for the window at once."""
     n = len(G)
     c = beta * (G - np.einsum("nij,nj->ni", M, w_bar))
-    rows = np.concatenate([c, (beta * M).reshape(n, 9)], 1).tolist()
-    l0, l1, l2 = (float(v) for v in lam)
-    w0, w1, w2 = (float(v) for v in w)
-    step, tanh, sqrt = dt * a_max, math.tanh, math.sqrt
-    traj, lams = [], []
-    for (c0, c1, c2, m00, m01, m02, m10, m11, m12, m20, m21, m22), good in zip(
-        rows, ok.tolist(), strict=True
-    ):
-        traj += (w0, w1, w2)
-        if good:
-            l0 = rho * l0 + c0 + m00 * w0 + m01 * w1 + m02 * w2
-            l1 = rho * l1 + c1 + m10 * w0 + m11 * w1 + m12 * w2
-            l2 = rho * l2 + c2 + m20 * w0 + m21 * w1 + m22 * w2
-            norm = sqrt(l0 * l0 + l1 * l1 + l2 * l2)
-            if norm > 0:
-                k = step * tanh(norm) / norm
-                w0, w1, w2 = w0 + k * l0, w1 + k * l1, w2 + k * l2
-        lams += (l0, l1, l2)
-    shape = (1, n, 3)
-    return np.array(traj).reshape(shape), np.array(lams).reshape(shape), np.array([[w0, w1, w2]])
+    traj, lams, w_end = np.empty((1, n, 3)), np.empty((1, n, 3)), np.empty((1, 3))
+    recursion_one(
+        c, np.ascontiguousarray(beta * M), np.ascontiguousarray(ok, dtype=np.bool_),
+        np.ascontiguousarray(lam, dtype=float), np.ascontiguousarray(w, dtype=float),
+        float(rho), float(dt * a_max),
+        traj[0], lams[0], w_end[0],
+    )  # fmt: skip
+    return traj, lams, w_end
 
 
 class _Window:

@@ -597,6 +597,30 @@ def _vt_sequential(x, u, z, valid, P_shared, metric, coef, tables, work, out, rn
                     w[b, 2] = w[b, 2] + dt * (k * l2)
 
 
+@_jit
+def recursion_one(c, Bm, ok, lam, w, rho, step, traj, lams, w_end):
+    """The VT's co-state and wind recursion over one flight's window (`vt._recursion_one`):
+    lam <- rho lam + c_n + B_n w at each valid sample n, then w <- w + step tanh|lam| lam /
+    |lam|; w entering each sample into traj (n, 3), lam leaving it into lams, the last w into
+    w_end.  c (n, 3), Bm (n, 3, 3) the linearised forcing beta (G + M (w - w_bar)) = c + B w;
+    step = dt a_max.  Works without numba too (slowly: then a Python loop)."""
+    l0, l1, l2 = lam[0], lam[1], lam[2]
+    w0, w1, w2 = w[0], w[1], w[2]
+    for n in range(c.shape[0]):
+        traj[n, 0], traj[n, 1], traj[n, 2] = w0, w1, w2
+        if ok[n]:
+            B = Bm[n]
+            l0 = rho * l0 + c[n, 0] + B[0, 0] * w0 + B[0, 1] * w1 + B[0, 2] * w2
+            l1 = rho * l1 + c[n, 1] + B[1, 0] * w0 + B[1, 1] * w1 + B[1, 2] * w2
+            l2 = rho * l2 + c[n, 2] + B[2, 0] * w0 + B[2, 1] * w1 + B[2, 2] * w2
+            norm = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+            if norm > 0:
+                k = step * math.tanh(norm) / norm
+                w0, w1, w2 = w0 + k * l0, w1 + k * l1, w2 + k * l2
+        lams[n, 0], lams[n, 1], lams[n, 2] = l0, l1, l2
+    w_end[0], w_end[1], w_end[2] = w0, w1, w2
+
+
 def add_counts(envelope, evaluations: int, counts) -> None:
     """Add a kernel run's evaluations and outside-box counts (alpha, k, gamma) to the network
     model's `EnvelopeCounter` (None: not tracked)."""
@@ -605,6 +629,11 @@ def add_counts(envelope, evaluations: int, counts) -> None:
     envelope.total += int(evaluations)
     for name, c in zip(("alpha", "k", "gamma"), counts, strict=True):
         envelope.outside[name] += int(c)
+
+
+# samples a g-and-J call evaluates at a time: the networks' (L, M, H) scratch stays in L2
+# (measured on 5000 samples: 3.3-3.5 us a sample in chunks of 1000 against 3.7-3.8 in one)
+EVAL_CHUNK = 1024
 
 
 class NetworkKernel:
@@ -691,7 +720,8 @@ class NetworkKernel:
                 f"x, u, w: expected (M, 12), (M, 4), (M, 3), got {x.shape}, {u.shape}, {w.shape}"
             )
         res, counts = np.empty((len(x), 12)), np.zeros(3, dtype=np.int64)
-        _eval(x, u, w, self.tables, self.work(len(x)), res, counts)
+        for i, j, work in self._chunks(len(x)):
+            _eval(x[i:j], u[i:j], w[i:j], self.tables, work, res[i:j], counts)
         return res[:, :3], res[:, 3:].reshape(-1, 3, 3), counts
 
     def preconditioner(self, x, u, r_inv: float):
@@ -700,8 +730,17 @@ class NetworkKernel:
         if x.ndim != 2 or x.shape[1] != 12 or u.shape != (len(x), 4):
             raise ValueError(f"x, u: expected (N, 12), (N, 4), got {x.shape}, {u.shape}")
         P, counts = np.empty((len(x), 3, 3)), np.zeros(3, dtype=np.int64)
-        _preconditioner(x, u, float(r_inv), self.tables, self.work(len(x)), P, counts)
+        for i, j, work in self._chunks(len(x)):
+            _preconditioner(x[i:j], u[i:j], float(r_inv), self.tables, work, P[i:j], counts)
         return P, counts
+
+    def _chunks(self, M: int):
+        """(start, stop, scratch) over M samples in chunks of `EVAL_CHUNK`."""
+        C = max(1, min(M, EVAL_CHUNK))
+        work = self.work(C)
+        for i in range(0, M, C):
+            j = min(M, i + C)
+            yield i, j, work if j - i == C else self.work(j - i)
 
     def sequential(self, x, u, z, valid, P_shared, gauss_newton: bool, coef):
         """The VT's sequential recursion over B flights of N samples (`_vt_sequential`): x, u,
@@ -757,6 +796,9 @@ def warm_up() -> bool:
     xt, ut, zt = x[:, None].copy(), u[:, None].copy(), z((2, 1, 3))
     kernel.sequential(xt, ut, zt, np.ones((1, 2), bool), P, True, (0.9, 0.01, 0.01, 1, 1, 1))
     same_flights(held_time_major(x[:, None], np.ones((2, 1), bool)))
+    traj = np.empty((2, 3))
+    recursion_one(z((2, 3)), z((2, 3, 3)), np.ones(2, bool), z(3), z(3), 0.9, 0.01, traj,
+                  traj.copy(), z(3))  # fmt: skip
     return True
 
 
