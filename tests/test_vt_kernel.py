@@ -59,7 +59,7 @@ def test_tanh_equals_numpy():
     got = x.copy()
     tanh_inplace(got)
     ref = np.tanh(x)
-    # measured 2.2e-16 relative (Cephes' rational and exp forms)
+    # measured 4.5e-16 relative (the expm1 form of Cephes' exp; 2.2e-16 for Cephes' tanh)
     assert np.max(np.abs(got - ref) / np.maximum(np.abs(ref), 1e-300)) < 1e-15
 
 

@@ -111,12 +111,14 @@ def _jit_fast(fn):
     return numba.njit(fastmath=flags, **_OPTIONS)(fn) if numba is not None else fn
 
 
-# tanh in vectorisable arithmetic (libm's costs ~60 ns a call here, 160 calls a sample):
-# Cephes' tanh, the rational P/Q below |x| = 0.625 and 1 - 2 / (exp(2|x|) + 1) above, with
-# Cephes' exp (Pade form, 2^n by an integer shift; |x| <= 21, where tanh is 1 to double
-# precision).  Measured against numpy.tanh on 220,000 points in [-30, 30]: 2.2e-16 relative.
-_TP = (-9.64399179425052238628e-1, -9.92877231001918586564e1, -1.61468768441708447952e3)
-_TQ = (1.12811678491632931402e2, 2.23548839060100448583e3, 4.84406305325125486048e3)
+# tanh in vectorisable arithmetic (libm's costs ~60 ns a call here, 160 calls a sample), from
+# Cephes' exp: 2|x| = n ln 2 + g, |g| <= ln 2 / 2, exp(g) = (Q + p) / (Q - p) (its Pade form),
+# so with s = 2^n (an integer shift; |x| <= 21, where tanh is 1 to double precision)
+#   tanh|x| = expm1(2|x|) / (expm1(2|x|) + 2) = ((s - 1) Q + (s + 1) p) / ((s + 1) Q + (s - 1) p),
+# one division and no cancellation near 0 (s - 1 = 0 exactly there: p / Q, the Pade form of
+# tanh(g / 2)), so no second rational for small |x| as in Cephes' tanh (that, both forms and a
+# select: 5.1-6.0 ns an element, this 3.8-4.6).  Measured against numpy.tanh on 260,000 points
+# in [-30, 30] (20,000 of them log-spaced in [1e-12, 1]): 4.8e-16 relative.
 _EP = (1.26177193074810590878e-4, 3.02994407707441961300e-2, 9.99999999999999999910e-1)
 _EQ = (3.00198505138664455042e-6, 2.52448340349684104192e-3, 2.27265548208155028766e-1, 2.0)
 _LN2_HI, _LN2_LO, _LOG2E = 6.93145751953125e-1, 1.42860682030941723212e-6, 1.4426950408889634
@@ -124,29 +126,21 @@ _LN2_HI, _LN2_LO, _LOG2E = 6.93145751953125e-1, 1.42860682030941723212e-6, 1.442
 
 @_jit_fast
 def tanh_inplace(z):
-    """z <- tanh(z) for a 1-D float64 array (see above): both forms computed, one division
-    (with exp(g) = (Q + p) / (Q - p), tanh = (2^n (Q + p) - (Q - p)) / (2^n (Q + p) + (Q - p))),
-    and a select, so that the loop vectorises."""
-    p0, p1, p2 = _TP
-    q0, q1, q2 = _TQ
+    """z <- tanh(z) for a 1-D float64 array (see above): a loop that vectorises."""
     e0, e1, e2 = _EP
     f0, f1, f2, f3 = _EQ
     for j in range(z.shape[0]):
         x = z[j]
         a = min(abs(x), 21.0)
-        zz = x * x
         y = 2.0 * a
         n = int(_LOG2E * y + 0.5)
         g = (y - n * _LN2_HI) - n * _LN2_LO
         gg = g * g
         p = g * ((e0 * gg + e1) * gg + e2)
         q = ((f0 * gg + f1) * gg + f2) * gg + f3
-        up = (q + p) * float(1 << n)
-        small = a < 0.625
-        num = x * zz * ((p0 * zz + p1) * zz + p2) if small else up - (q - p)
-        den = ((zz + q0) * zz + q1) * zz + q2 if small else up + (q - p)
-        r = num / den
-        z[j] = x + r if small else math.copysign(r, x)
+        s = float(1 << n)
+        r = ((s - 1.0) * q + (s + 1.0) * p) / ((s + 1.0) * q + (s - 1.0) * p)
+        z[j] = math.copysign(r, x)
 
 
 @_jit_fast
