@@ -197,11 +197,36 @@ def test_copies_sharing_their_state_arrays_are_read_once(model):
     assert np.abs(a[1].wind - a[0].wind).max() > 1e-4  # the copies differ
 
 
+@pytest.mark.parametrize("state", ["state_true", "state"])
+def test_threads_split_the_flights_for_the_same_winds(model, state):
+    """`kernel_threads: 2`: the flights in two groups at once (shared true state and each
+    flight's own measured state), the serial solver's winds, residuals and counts."""
+    log = short_flight(0.5, {"mean_mps": [1.0, 1.0, -1.0]}, noise=True, seed=4)
+    rng = np.random.default_rng(2)
+    logs = [
+        dataclasses.replace(log, accel=log.accel + rng.normal(0.0, 0.05, log.accel.shape))
+        for _ in range(5)
+    ]
+    b = stack_logs(logs, state, "accel")
+    one, two = (_vt(model, kernel_threads=k).estimate_batch(b) for k in (1, 2))
+    for x, y in zip(one, two, strict=True):
+        # the networks' BLAS products on 2-3 rows instead of 5: measured 0 here
+        assert np.abs(x.wind - y.wind).max() < 1e-12
+        assert x.diagnostics["residual_rms_mps2"] == pytest.approx(
+            y.diagnostics["residual_rms_mps2"], rel=1e-12
+        )
+        assert x.diagnostics["envelope_outside"] == y.diagnostics["envelope_outside"]
+    assert np.abs(one[1].wind - one[0].wind).max() > 1e-4
+
+
 def test_kernel_key_checked():
     cfg = conf_yaml("estimator/vt.yaml")
     assert VTConfig.from_config({**cfg, "accel_sigma_mps2": 0.05}).kernel == "auto"
     with pytest.raises(ConfigError, match="estimator.kernel"):
         VTConfig.from_config({**cfg, "accel_sigma_mps2": 0.05, "kernel": "cuda"})
+    for bad in (0, 1.5, "two"):
+        with pytest.raises(ConfigError, match="estimator.kernel_threads"):
+            VTConfig.from_config({**cfg, "accel_sigma_mps2": 0.05, "kernel_threads": bad})
 
 
 def test_single_flight_solver_through_the_kernel(model):

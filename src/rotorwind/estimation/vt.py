@@ -34,13 +34,14 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 
 from .. import config
-from ..errors import RotorwindError
+from ..errors import ConfigError, RotorwindError
 from ..gcpause import without_gc
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .nn_model import wind_jacobian, with_float32_networks
@@ -68,6 +69,7 @@ CONFIG_KEYS = (
     "name", "defaults", "a_max_mps2", "accel_sigma_mps2", "costate", "leak_time_s",
     "algebraic_gain", "solver", "auto_batch", "window_samples", "tol_mps", "use_true_state",
     "missing_true_state", "metric", "gauss_newton_gain", "batch_network_dtype", "kernel",
+    "kernel_threads",
 )  # fmt: skip
 
 
@@ -88,6 +90,7 @@ class VTConfig:
     gauss_newton_gain: float = 20.0  # 1/(m s), kappa in lam' = kappa K^-1 G; assumed
     batch_network_dtype: str = "float64"  # the sequential (batched) solver's networks
     kernel: str = "auto"  # the model of both solvers: compiled (vt_kernel) where it can be
+    kernel_threads: int = 1  # threads of the compiled batched solver (flights split evenly)
 
     @classmethod
     def from_config(cls, cfg, prefix: str = "estimator.") -> VTConfig:
@@ -130,6 +133,7 @@ class VTConfig:
             # auto: the compiled model (`vt_kernel`) where it reproduces the network model, in
             # both solvers
             kernel=config.choice(cfg, "kernel", KERNELS, prefix, VTConfig.kernel),
+            kernel_threads=_threads(cfg, prefix) if "kernel_threads" in cfg else cls.kernel_threads,
         )
 
     def recursion(self, dt: float) -> tuple[float, float]:
@@ -150,6 +154,32 @@ def _same_flights(v) -> bool:
 def _shared_view(v: torch.Tensor) -> bool:
     """Whether a (B, N, m) batch tensor is one flight's array expanded over B > 1 flights."""
     return v.shape[0] > 1 and v.stride(0) == 0
+
+
+def _threads(cfg, prefix: str) -> int:
+    """The kernel_threads key: a whole number >= 1 (ConfigError naming it otherwise)."""
+    n = config.number(cfg, "kernel_threads", prefix, lo=1)
+    if n != int(n):
+        raise ConfigError(f"{prefix}kernel_threads", f"expected a whole number, got {n}")
+    return int(n)
+
+
+def _threaded(kernel, threads: int, xs, us, zs, valid, args):
+    """`NetworkKernel.sequential` on `threads` groups of the flights at once (the compiled
+    loops release the GIL; each group its own scratch): (w (B, N, 3), |r| (B, N), counts).
+    The flights' recursions are independent; only the networks' BLAS products run on other
+    row counts (~1e-16 relative)."""
+    bounds = np.linspace(0, valid.shape[0], threads + 1).astype(int)
+
+    def run(i):
+        lo, hi = bounds[i], bounds[i + 1]
+        x, u = (a if a.shape[1] == 1 else a[:, lo:hi] for a in (xs, us))  # shared: (N, 1, m)
+        return kernel.sequential(x, u, zs[:, lo:hi], valid[lo:hi], *args)
+
+    with ThreadPoolExecutor(threads) as pool:
+        parts = list(pool.map(run, range(threads)))
+    out, rnorm, counts = zip(*parts, strict=True)
+    return np.concatenate(out), np.concatenate(rnorm), sum(counts)
 
 
 def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
@@ -375,7 +405,12 @@ class VariationalEstimator:
         elif gauss_newton:
             evals += B * N
         coef = (rho, beta, b.dt, self.cfg.a_max, self.cfg.gauss_newton_gain, self.r_inv)
-        out, rnorm, counts = kernel.sequential(xs, us, zs, valid, shared, gauss_newton, coef)
+        args = (shared, gauss_newton, coef)
+        threads = min(self.cfg.kernel_threads, B)
+        if threads == 1:
+            out, rnorm, counts = kernel.sequential(xs, us, zs, valid, *args)
+        else:
+            out, rnorm, counts = _threaded(kernel, threads, xs, us, zs, valid, args)
         add_counts(getattr(self.model.loads, "envelope", None), evals, counts + pre_counts)
         return out, rnorm, {"sweeps": N, "kernel": "numba"}
 
