@@ -203,11 +203,16 @@ def test_threads_split_the_flights_for_the_same_winds(model, state):
     flight's own measured state), the serial solver's winds, residuals and counts."""
     log = short_flight(0.5, {"mean_mps": [1.0, 1.0, -1.0]}, noise=True, seed=4)
     rng = np.random.default_rng(2)
-    logs = [
-        dataclasses.replace(log, accel=log.accel + rng.normal(0.0, 0.05, log.accel.shape))
+    logs = [  # the true state shared (an expanded view), each measured state its own
+        dataclasses.replace(
+            log,
+            accel=log.accel + rng.normal(0.0, 0.05, log.accel.shape),
+            state=log.state + rng.normal(0.0, 1e-3, log.state.shape),
+        )
         for _ in range(5)
     ]
     b = stack_logs(logs, state, "accel")
+    assert (b.state.stride(0) == 0) == (state == "state_true")
     one, two = (_vt(model, kernel_threads=k).estimate_batch(b) for k in (1, 2))
     for x, y in zip(one, two, strict=True):
         # the networks' BLAS products on 2-3 rows instead of 5: measured 0 here
@@ -270,7 +275,7 @@ def test_warm_up_compiles_the_types_the_kernel_passes(model):
     P, _ = kernel.preconditioner(x, u, 400.0)
     xt, ut, zt = x[:, None].copy(), u[:, None].copy(), w[:, None].copy()
     kernel.sequential(xt, ut, zt, np.ones((1, 3), bool), P, True, (0.9, 0.01, 0.01, 1, 1, 1))
-    same_flights(held_time_major(x[None], np.ones((1, 3), bool)))
+    same_flights(x[None].copy())
     # the single-flight solver's call: its validity column a strided view, as in _parallel
     ok = np.ones((1, 3, 1), bool)
     vt._recursion_one(w, P, w, ok[0, :, 0], w[0], w[1], 0.9, 0.01, 0.01, 1.0)

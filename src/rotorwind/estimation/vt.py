@@ -164,22 +164,20 @@ def _threads(cfg, prefix: str) -> int:
     return int(n)
 
 
-def _threaded(kernel, threads: int, xs, us, zs, valid, args):
-    """`NetworkKernel.sequential` on `threads` groups of the flights at once (the compiled
-    loops release the GIL; each group its own scratch): (w (B, N, 3), |r| (B, N), counts).
-    The flights' recursions are independent; only the networks' BLAS products run on other
-    row counts (~1e-16 relative)."""
-    bounds = np.linspace(0, valid.shape[0], threads + 1).astype(int)
+def _copies(v: torch.Tensor) -> bool:
+    """Whether every flight of a (B, N, m) batch tensor has the first one's values."""
+    return _shared_view(v) or same_flights(np.ascontiguousarray(v.detach().numpy()))
 
-    def run(i):
-        lo, hi = bounds[i], bounds[i + 1]
-        x, u = (a if a.shape[1] == 1 else a[:, lo:hi] for a in (xs, us))  # shared: (N, 1, m)
-        return kernel.sequential(x, u, zs[:, lo:hi], valid[lo:hi], *args)
 
+def _in_groups(run, B: int, threads: int) -> list:
+    """run(lo, hi) on min(threads, B) groups of the B flights at once (the compiled loops
+    release the GIL; each call its own inputs and scratch), in order."""
+    threads = min(threads, B)
+    if threads == 1:
+        return [run(0, B)]
+    bounds = np.linspace(0, B, threads + 1).astype(int)
     with ThreadPoolExecutor(threads) as pool:
-        parts = list(pool.map(run, range(threads)))
-    out, rnorm, counts = zip(*parts, strict=True)
-    return np.concatenate(out), np.concatenate(rnorm), sum(counts)
+        return list(pool.map(run, bounds[:-1], bounds[1:]))
 
 
 def _accel_dir(lam: np.ndarray, a_max: float) -> np.ndarray:
@@ -379,38 +377,40 @@ class VariationalEstimator:
         return NetworkKernel.for_model(self.model)
 
     def _sequential_kernel(self, kernel, b: Batch):
-        """`_sequential` through the compiled model, on the batch's raw arrays (the held
-        inputs made time-major in one pass, `vt_kernel.held_time_major`): the same recursion,
-        the networks in float64 whatever `batch_network_dtype` (the torch path's option)."""
+        """`_sequential` through the compiled model, on the batch's raw arrays (each group of
+        flights' held inputs made time-major in one pass, `vt_kernel.held_time_major`, in its
+        own thread with `kernel_threads`): the same recursion, the networks in float64
+        whatever `batch_network_dtype` (the torch path's option)."""
         B, N = b.valid.shape
         rho, beta = self.cfg.recursion(b.dt)
         gauss_newton = self.cfg.metric == "gauss_newton"
         valid = b.valid.numpy()
+        x_all, u_all, z_all = (v.detach().numpy() for v in (b.state, b.controls, b.meas))
+        same_valid = B > 1 and _same_flights(valid)
         # one state and controls shared by all flights (`stack_logs`' expanded views) and the
         # same dropouts: held once, (N, 1, m), and broadcast by the kernel
-        one = _shared_view(b.state) and _shared_view(b.controls) and _same_flights(valid)
-        xs, us = (
-            held_time_major(v.detach().numpy()[:1], valid[:1]) if one else
-            held_time_major(v.detach().numpy(), valid)
-            for v in (b.state, b.controls)
-        )  # fmt: skip
-        zs = held_time_major(b.meas.detach().numpy(), valid)
+        one = None
+        if same_valid and _shared_view(b.state) and _shared_view(b.controls):
+            one = [held_time_major(a[:1], valid[:1]) for a in (x_all, u_all)]
         shared, evals, pre_counts = None, B * N, np.zeros(3, dtype=np.int64)
-        if gauss_newton and B > 1 and (one or (same_flights(xs) and same_flights(us))):
+        if gauss_newton and same_valid and (one or (_copies(b.state) and _copies(b.controls))):
             # copies of one flight's state: the data-only metric once for all (as the torch path)
-            shared, pre_counts = kernel.preconditioner(
-                np.ascontiguousarray(xs[:, 0]), np.ascontiguousarray(us[:, 0]), self.r_inv
-            )
+            x0, u0 = one or [held_time_major(a[:1], valid[:1]) for a in (x_all, u_all)]
+            shared, pre_counts = kernel.preconditioner(x0[:, 0], u0[:, 0], self.r_inv)
             evals += N
         elif gauss_newton:
             evals += B * N
         coef = (rho, beta, b.dt, self.cfg.a_max, self.cfg.gauss_newton_gain, self.r_inv)
-        args = (shared, gauss_newton, coef)
-        threads = min(self.cfg.kernel_threads, B)
-        if threads == 1:
-            out, rnorm, counts = kernel.sequential(xs, us, zs, valid, *args)
-        else:
-            out, rnorm, counts = _threaded(kernel, threads, xs, us, zs, valid, args)
+
+        def run(lo, hi):  # flights lo:hi, their time-major held inputs made here (in the thread)
+            xs, us = one or [held_time_major(a[lo:hi], valid[lo:hi]) for a in (x_all, u_all)]
+            zs = held_time_major(z_all[lo:hi], valid[lo:hi])
+            return kernel.sequential(xs, us, zs, valid[lo:hi], shared, gauss_newton, coef)
+
+        parts = _in_groups(run, B, self.cfg.kernel_threads)
+        out, rnorm, counts = zip(*parts, strict=True)
+        out, rnorm = (p[0] if len(p) == 1 else np.concatenate(p) for p in (out, rnorm))
+        counts = sum(counts)
         add_counts(getattr(self.model.loads, "envelope", None), evals, counts + pre_counts)
         return out, rnorm, {"sweeps": N, "kernel": "numba"}
 
@@ -569,13 +569,14 @@ class VariationalEstimator:
         WindEstimate per flight."""
         start = time.perf_counter()
         env = envelope_counter(self.model)
-        kernel = None if self._use_parallel(b) else self._kernel()
+        parallel = self._use_parallel(b)
+        kernel = None if parallel else self._kernel()
         if kernel is not None:  # holds the inputs itself
             wind, rnorm, info = self._sequential_kernel(kernel, b)
         else:
             x, u, z = (hold_last(v, b.valid) for v in (b.state, b.controls, b.meas))
             with torch.enable_grad():
-                solve = self._parallel if self._use_parallel(b) else self._sequential
+                solve = self._parallel if parallel else self._sequential
                 wind, rnorm, info = solve(b, x, u, z)
         wall = time.perf_counter() - start
         if not np.isfinite(wind).all():
@@ -587,5 +588,5 @@ class VariationalEstimator:
         per = [
             {"residual_rms_mps2": float(np.sqrt(np.mean(rnorm[i] ** 2)))} for i in range(len(wind))
         ]
-        solver = "parallel" if self._use_parallel(b) else "sequential"
+        solver = "parallel" if parallel else "sequential"
         return finish("vt", b, wind, wall, env, asdict(self.cfg), per, {**info, "solver": solver})

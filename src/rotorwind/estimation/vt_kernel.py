@@ -789,7 +789,7 @@ def warm_up() -> bool:
     P, _ = kernel.preconditioner(x, u, 1.0)
     xt, ut, zt = x[:, None].copy(), u[:, None].copy(), z((2, 1, 3))
     kernel.sequential(xt, ut, zt, np.ones((1, 2), bool), P, True, (0.9, 0.01, 0.01, 1, 1, 1))
-    same_flights(held_time_major(x[:, None], np.ones((2, 1), bool)))
+    same_flights(x[:, None].copy())
     traj = np.empty((2, 3))
     recursion_one(z((2, 3)), z((2, 3, 3)), np.ones(2, bool), z(3), z(3), 0.9, 0.01, traj,
                   traj.copy(), z(3))  # fmt: skip
@@ -841,13 +841,14 @@ def held_time_major(v: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 @_jit
 def same_flights(a) -> bool:
-    """Whether every flight of a time-major (N, B, m) batch has exactly the first one's values
-    (stops at the first difference: distinct flights are told apart at once)."""
-    N, B, m = a.shape
-    for n in range(N):
-        for b in range(1, B):
+    """Whether every flight of a (B, N, m) batch has exactly the first one's values (NaN
+    differs from itself; stops at the first difference, so distinct flights are told apart
+    at once, where numpy's comparison reads the whole batch)."""
+    B, N, m = a.shape
+    for b in range(1, B):
+        for n in range(N):
             for j in range(m):
-                if a[n, b, j] != a[n, 0, j]:
+                if a[b, n, j] != a[0, n, j]:
                     return False
     return True
 
