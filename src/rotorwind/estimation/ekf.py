@@ -62,6 +62,7 @@ from ..gcpause import without_gc
 from . import ekf_model
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .ekf_gain import kalman_bucy_gain
+from .ekf_kernel import RhsKernel
 from .ekf_parallel import _Relaxation
 from .ekf_refresh import refresh_scales
 from .ekf_sequential import _initial_state, sequential
@@ -74,6 +75,7 @@ WIND_MODELS = ("random_walk", "gauss_markov")
 JACOBIANS = ("autograd", "central_difference")
 INTENSITIES = ("sigma2_dt", "sigma2")
 SOLVERS = ("sequential", "parallel")
+KERNELS = ("auto", "torch")
 
 
 @dataclass(frozen=True)
@@ -96,9 +98,10 @@ class EKFConfig:
     initial_state: str = "measurement"  # measurement | truth (paper: x_e(0) = x(0), if known)
     initial_wind_sigma: float = 0.0  # m/s, prior std of w_e(0) = 0; 0: the paper's steady gain
     solver: str = "parallel"
-    window: int = 1000  # samples in the sliding window of the parallel solver
+    window: int = 250  # samples in the sliding window of the parallel solver
     tol: float = 1e-11  # sweep convergence: state change / max(1, |state|), parallel solver
     max_sweeps: int = 4  # sweeps without a committed sample before stepping on sequentially
+    kernel: str = "auto"  # f_NN of the parallel solver's sweeps: compiled (ekf_kernel) | torch
 
     @classmethod
     def from_config(cls, cfg, state_sigma, prefix: str = "estimator.") -> EKFConfig:
@@ -132,6 +135,7 @@ class EKFConfig:
             window=int(config.number(cfg, "window_samples", prefix, lo=1)),
             tol=config.positive(cfg, "tol", prefix),
             max_sweeps=int(config.number(cfg, "max_sweeps", prefix, lo=1)),
+            kernel=config.choice(cfg, "kernel", KERNELS, prefix, EKFConfig.kernel),
         )
 
 
@@ -159,6 +163,13 @@ class KalmanBucyFilter:
         self.dt = dt
 
     # -- linearisation and gain (ekf_model, ekf_gain) -------------------------------------------
+    def rhs_kernel(self):
+        """The compiled f_NN (`ekf_kernel.RhsKernel`) of the filter's model for the sweeps'
+        batched calls, or None: `kernel: torch`, or a model it does not reproduce."""
+        if self.cfg.kernel == "torch":
+            return None
+        return RhsKernel.for_model(self.model)
+
     def _jacobians(self, x, u, w):
         """A (12,12), H (12,3) of f_NN at one point (1-D tensors)."""
         return ekf_model.jacobians(self.model, self.cfg.jacobian, x, u, w)

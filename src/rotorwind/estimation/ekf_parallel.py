@@ -1,7 +1,7 @@
 """The EKF's parallel solver: Newton waveform relaxation on a sliding window (see `ekf`).
 
 `_Relaxation` adds the refreshes and their gains to the shared window machinery
-(`relaxation.WindowRelaxation`); `_rk4_error_step` is the linearised recursion's RK4 step.
+(`relaxation.WindowRelaxation`, whose `affine_sweep` is the linearised recursion).
 """
 
 from __future__ import annotations
@@ -15,29 +15,13 @@ from ..errors import RotorwindError
 from . import ekf_model
 from .base import Batch
 from .ekf_gain import _NK_EXACT, _Gain, _newton_kleinman
+from .ekf_kernel import solve_window
 from .ekf_refresh import _refresh_nodes
 from .ekf_sequential import _initial_state
-from .relaxation import WindowRelaxation, _chain, _scaled, linear_rk4
+from .relaxation import WindowRelaxation, _scaled
 
 if TYPE_CHECKING:  # the filter owns its solver; only the annotation refers back
     from .ekf import KalmanBucyFilter
-
-
-def _rk4_error_step(d, Mcl, KC, gap, dt, rho=None):
-    """One RK4 step of the linear error system e' = (Mcl + gap_k KC) e.
-
-    Mcl = A_a - K C is the closed loop; gap (..., 4) is 1 at stages without innovation
-    (dropouts), or None if there are none.  d (..., 15, m) start deviations (m columns);
-    Mcl, KC (..., 15, 15); rho (..., 4, 15): residuals added to stages 2-4 and to the end
-    point (None: zero).  Returns the stage deviations (..., 4, 15, m) and the end one (..., 15, m).
-    """
-
-    def slope(k, v):
-        out = Mcl @ v
-        return out if gap is None else out + gap[..., k, None, None] * (KC @ v)
-
-    rows = None if rho is None else [rho[..., k, :, None] for k in range(4)]
-    return linear_rk4(d, slope, rows, dt, -3)
 
 
 def _startup_gains(st, initial: _Gain) -> dict:
@@ -53,15 +37,13 @@ def _startup_gains(st, initial: _Gain) -> dict:
 
 class _Plan(NamedTuple):
     """A sweep's gains: the refreshes it found (window nodes per flight), the gains in force
-    (per flight, segment 0 = the front's), and the error system of each step."""
+    (per flight, segment 0 = the front's) and their error systems, and each step's segment."""
 
     events: list
     gains: list
     Mcl_all: np.ndarray  # (S, 15, 15) over all flights' segments
     KC_all: np.ndarray
     gseg: np.ndarray  # (B, W) each step's segment, into Mcl_all
-    Mcl: np.ndarray  # (B, W, 15, 15) each step's
-    KC: np.ndarray
 
 
 class _Relaxation(WindowRelaxation):
@@ -230,31 +212,13 @@ class _Relaxation(WindowRelaxation):
         gseg = seg + np.cumsum([0] + [len(r) for r in gains[:-1]])[:, None]  # into flat
         Mcl_all = np.stack([g.Mcl for g in flat])
         KC_all = np.stack([g.KC for g in flat])
-        Mcl, KC = Mcl_all[gseg], KC_all[gseg]
-        return KC[..., :12], _Plan(events, gains, Mcl_all, KC_all, gseg, Mcl, KC)
-
-    def _transition(self, Mcl_all, KC_all, gseg, oks):
-        """Phi (B, W, 15, 15) of each step, computed once per (segment, dropout pattern)."""
-        ok0, ok1 = oks[..., 0].astype(int), oks[..., 3].astype(int)
-        code = gseg * 4 + 2 * ok0 + ok1
-        uniq, inv = np.unique(code, return_inverse=True)
-        s, p0, p1 = uniq // 4, (uniq // 2) % 2, uniq % 2
-        okp = np.stack([p0, p0 * p1, p0 * p1, p1], -1)
-        gap = None if okp.all() else 1.0 - okp
-        eye = np.broadcast_to(np.eye(15), (len(uniq), 15, 15))
-        _, Phi = _rk4_error_step(eye, Mcl_all[s], KC_all[s], gap, self.dt)
-        return Phi[inv.reshape(code.shape)]
+        K = KC_all[:, :, :12][gseg]  # K C = [K 0]
+        return K, _Plan(events, gains, Mcl_all, KC_all, gseg)
 
     def _solve(self, plan, oks, rho):
-        """The linearised recursion's deviations from the stored points: d_n+1 = Phi_n d_n +
-        c_n from d_0 = 0 (the committed state), c_n the step from d_n = 0."""
-        B, W, dt = self.B, self.W, self.dt
-        gap = None if oks.all() else 1.0 - oks
-        Phi = self._transition(plan.Mcl_all, plan.KC_all, plan.gseg, oks)
-        _, c = _rk4_error_step(np.zeros((B, W, 15, 1)), plan.Mcl, plan.KC, gap, dt, rho)
-        d = _chain(Phi, c[..., 0])
-        dst, _ = _rk4_error_step(d[:, :-1, :, None], plan.Mcl, plan.KC, gap, dt, rho)
-        return d, dst[..., 0]  # (B, W + 1, 15), (B, W, 4, 15)
+        """The linearised recursion's deviations from the stored points
+        (`relaxation.affine_sweep`: each step with its segment's gain)."""
+        return solve_window(plan.Mcl_all, plan.KC_all, plan.gseg, oks, rho, self.dt)
 
     # -- commit --------------------------------------------------------------------------------
     def _settle(self, i, c, plan):

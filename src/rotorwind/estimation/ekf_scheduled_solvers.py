@@ -12,45 +12,13 @@ import torch
 from ..errors import RotorwindError
 from .base import Batch
 from .ekf_gain_table import GainTable, schedule_variables
+from .ekf_kernel import solve_window
 from .ekf_model import stage_controls
 from .ekf_sequential import _initial_state
-from .relaxation import WindowRelaxation, _chain, linear_rk4
+from .relaxation import WindowRelaxation
 
 if TYPE_CHECKING:  # the filter owns its solver; only the annotation refers back
     from .ekf_scheduled import ScheduledKalmanFilter
-
-
-def _affine_rk4(d, M, KC, gap, dt, rho=None):
-    """One RK4 step of the error system e' = (M + gap_k KC) e for W rows at once.
-
-    d (W, 15) start deviations; M = A_a - K C and KC (15, 15); gap (W, 4): 1 at stages without
-    innovation (dropouts), or None; rho (W, 4, 15): residuals added to stages 2-4 and to the
-    end (None: zero).  Returns the stages (W, 4, 15) and the end (W, 15):
-    `ekf_parallel._rk4_error_step` with one matrix for the whole window, so each product is
-    one (W, 15) x (15, 15) GEMM."""
-    Mt, KCt = M.T, KC.T
-
-    def slope(k, v):
-        out = v @ Mt
-        return out if gap is None else out + gap[:, k, None] * (v @ KCt)
-
-    rows = None if rho is None else [rho[:, k] for k in range(4)]
-    return linear_rk4(d, slope, rows, dt, 1)
-
-
-def _transitions(M, KC, oks, dt):
-    """Phi (W, 15, 15) of each step for the window's innovation masks oks (W, 4): one RK4
-    transition per dropout pattern (ok at the step's start, at its end), gathered per step."""
-    ok0, ok1 = oks[:, 0].astype(int), oks[:, 3].astype(int)
-    code = 2 * ok0 + ok1
-    Phi = np.empty((4, 15, 15))
-    for pat in np.unique(code):
-        p0, p1 = pat // 2, pat % 2
-        okp = np.array([p0, p0 * p1, p0 * p1, p1], dtype=float)
-        gap = None if okp.all() else np.broadcast_to(1.0 - okp, (15, 4))
-        _, end = _affine_rk4(np.eye(15), M, KC, gap, dt)
-        Phi[pat] = end.T  # row r of the result is Phi applied to e_r
-    return Phi[code]
 
 
 class _Run:
@@ -174,18 +142,11 @@ class _ScheduledRelaxation(_Run, WindowRelaxation):
         return K, (M, KC)
 
     def _solve(self, plan, oks, rho):
-        """The affine chain per flight, each with its one iteration matrix."""
-        B, W, dt = self.B, self.W, self.dt
+        """The linearised recursion per flight, each with its one iteration matrix
+        (`relaxation.affine_sweep`)."""
         M, KC = plan
-        d = np.zeros((B, W + 1, 15))
-        dst = np.zeros((B, W, 4, 15))
-        for i in range(B):
-            gap = None if oks[i].all() else 1.0 - oks[i]
-            _, c = _affine_rk4(np.zeros((W, 15)), M[i], KC[i], gap, dt, rho[i])
-            Phi = _transitions(M[i], KC[i], oks[i], dt)
-            d[i] = _chain(Phi[None], c[None])[0]
-            dst[i], _ = _affine_rk4(d[i, :-1], M[i], KC[i], gap, dt, rho[i])
-        return d, dst
+        seg = np.broadcast_to(np.arange(self.B)[:, None], (self.B, self.W))
+        return solve_window(M, KC, seg, oks, rho, self.dt)
 
     def _record(self, i, c, refreshes):
         """Outputs of window nodes 1..c of flight i (lookups counted, out-of-table policy)."""

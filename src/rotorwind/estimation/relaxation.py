@@ -19,9 +19,8 @@ import numpy as np
 import torch
 
 from .base import Batch
+from .ekf_kernel import RK4_NODES
 from .ekf_model import stage_controls
-
-_RK4_NODES = (0.5, 0.5, 1.0)  # stage k+1 starts at s_n + a_k dt slope_k
 
 
 class _EnvelopeTap:
@@ -69,40 +68,6 @@ class _EnvelopeTap:
             self.counter.outside[n] += int(c)
 
 
-def linear_rk4(d, slope, rho, dt, axis):
-    """One RK4 step of a linear error system from the deviations d.
-
-    slope(k, v): the system's right-hand side at stage k; rho: the residuals added to stages
-    2-4 (rho[0..2]) and to the end point (rho[3]), each shaped like d (None: zero).  Returns
-    the four stage deviations stacked along `axis` and the end one."""
-    stages, slopes = [d], [slope(0, d)]
-    for k, a in enumerate(_RK4_NODES):
-        v = d + a * dt * slopes[-1]
-        if rho is not None:
-            v = v + rho[k]
-        stages.append(v)
-        slopes.append(slope(k + 1, v))
-    end = d + dt / 6 * (slopes[0] + 2 * slopes[1] + 2 * slopes[2] + slopes[3])
-    if rho is not None:
-        end = end + rho[3]
-    return np.stack(stages, axis), end
-
-
-def _chain(Phi, c):
-    """d_0 = 0, d_n+1 = Phi_n d_n + c_n for Phi (B, W, 15, 15), c (B, W, 15): (B, W+1, 15).
-
-    The only sequential part of a sweep: W small mat-vecs per flight (a plain loop over
-    rows is faster than any batched scan at this size)."""
-    B, W = c.shape[:2]
-    d = np.zeros((B, W + 1, 15))
-    for i in range(B):
-        x, out = d[i, 0], d[i]
-        for n, (P, cn) in enumerate(zip(Phi[i], c[i], strict=True)):
-            x = P.dot(x) + cn
-            out[n + 1] = x
-    return d
-
-
 def _scaled(delta, ref):
     """|delta| / max(1, |ref|): absolute change for small states, relative for positions."""
     return np.abs(delta) / np.maximum(1.0, np.abs(ref))
@@ -131,6 +96,7 @@ class WindowRelaxation:
         self.ok = b.valid.numpy()[:, pad].astype(np.float64)
         self.bi = np.arange(B)[:, None]
         self.tap = _EnvelopeTap(flt.model)
+        self.kernel = flt.rhs_kernel() if hasattr(flt, "rhs_kernel") else None
         self.front = np.zeros(B, dtype=int)
         self.stall = np.zeros(B, dtype=int)  # sweeps since the flight's last commit
         self.burst = np.ones(B, dtype=int)  # sequential steps the next stall will take
@@ -202,12 +168,17 @@ class WindowRelaxation:
 
     def _deriv(self, S, K, zs, us, oks):
         """Eq. (35) at stage points S (B, W, 4, 15): f_NN (one model call) plus K (z - x)."""
-        St = torch.from_numpy(S)
-        f, masks = self.tap.call(
-            self.flt.model.rhs, St[..., :12], torch.from_numpy(us), St[..., 12:]
-        )
+        if self.kernel is not None:  # the compiled f_NN: same values, no torch overhead
+            f, masks = self.kernel.rhs(S[..., :12], us, S[..., 12:])
+            masks = masks if self.tap.counter is not None else None
+        else:
+            St = torch.from_numpy(S)
+            f, masks = self.tap.call(
+                self.flt.model.rhs, St[..., :12], torch.from_numpy(us), St[..., 12:]
+            )
+            f = f.numpy()
         D = np.einsum("bnij,bnsj->bnsi", K, (zs - S[..., :12]) * oks[..., None])
-        D[..., :12] += f.numpy()
+        D[..., :12] += f
         D[..., 12:] -= self.flt.wind_decay * S[..., 12:]
         return D, masks
 
@@ -217,7 +188,7 @@ class WindowRelaxation:
         2 D3 + D4).  Zero at convergence."""
         G, T, dt = self.G, self.T, self.dt
         rho = np.empty((self.B, self.W, 4, 15))
-        for k, a in enumerate(_RK4_NODES):
+        for k, a in enumerate(RK4_NODES):
             rho[:, :, k] = G[:, :-1] + a * dt * D[:, :, k] - T[:, :, k]
         incr = D[:, :, 0] + 2 * D[:, :, 1] + 2 * D[:, :, 2] + D[:, :, 3]
         rho[:, :, 3] = G[:, :-1] + dt / 6 * incr - G[:, 1:]

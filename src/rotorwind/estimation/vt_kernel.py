@@ -630,6 +630,69 @@ def add_counts(envelope, evaluations: int, counts) -> None:
 EVAL_CHUNK = 1024
 
 
+def model_tables(model, outputs: tuple):
+    """The compiled kernels' arrays of a network vehicle model for the coefficient rows
+    `outputs` ((0, 1, 2): forces; all six: forces and moments): (tables, (m, L, H)), tables =
+    (scalars, the schedule's knots, inner knots, C3 and plan for those rows, both network
+    groups' arrays, the shroud rate derivatives (3, r), the training box).  ValueError for a
+    layout the kernels are not written for."""
+    loads = model.loads
+    P, rp, sched = model.params, model.params.rotor, loads.schedule
+    coefs = getattr(loads.coefs, "_coefs", loads.coefs)  # Float32Networks: the set itself
+    C3, W = sched._plan(tuple(outputs))
+    sp = sched.offsets.spline
+    prm = np.zeros(N_PRM)
+    prm[[MASS, RHO, AREA, DIAM, FS, VT, OMEGA, FLOOR, ITER]] = (
+        P.mass, P.rho, P.area, P.diameter, loads.fs, rp.tip_speed, rp.omega,
+        rp.vrs_min_inflow, rp.newton_iterations,
+    )  # fmt: skip
+    prm[[TURNED, V_LO, V_HI, M_POW]] = (
+        sched.sideslip == "wind_frame",
+        sp.lo,
+        sp.hi,
+        sched.offsets.m,
+    )
+    r = len(outputs)
+    nets = [_net_arrays(coefs._fused(g, tuple(outputs)), r) for g in ("rotor", "shroud")]
+    box = np.array([v for k in ("alpha", "k", "gamma") for v in coefs.box[k]], dtype=float)
+    srate = np.ascontiguousarray(loads.shr_rate.numpy()[:, :r])
+    tables = (
+        prm, sp.knots.numpy().copy(), sp.inner.numpy().copy(), C3.numpy().copy(),
+        _plan_arrays(W.numpy()), nets[0], nets[1], srate, box,
+    )  # fmt: skip
+    L = max(n[2].shape[0] for n in nets)
+    H = nets[0][2].shape[1]
+    if any(n[2].shape[1] != H for n in nets):
+        raise ValueError("rotor and shroud networks of different widths")
+    return tables, (int(sched.offsets.m), L, H)
+
+
+def kernel_for(cls, model, attr: str, outputs: tuple):
+    """cls(model), memoised on the load model as `attr`, or None where `model` is not a
+    network model the compiled kernels reproduce (other loads or schedule, networks that
+    are not two-hidden-layer tanh) or numba is missing."""
+    from ..estimation.nn_model import NetworkLoads
+    from ..surrogate.schedule import OperatingSchedule
+
+    loads = getattr(model, "loads", None)
+    if numba is None or not isinstance(loads, NetworkLoads):
+        return None
+    memo = getattr(loads, attr, None)
+    if memo is not None:  # False: looked at, not reproducible
+        return memo or None
+    if not isinstance(loads.schedule, OperatingSchedule):
+        return None
+    coefs = getattr(loads.coefs, "_coefs", loads.coefs)
+    fused = getattr(coefs, "_fused", None)
+    if fused is None or any(fused(g, tuple(outputs)) is None for g in ("rotor", "shroud")):
+        return None
+    try:
+        setattr(loads, attr, cls(model))
+    except ValueError:  # a layout the kernel is not written for: the torch path
+        setattr(loads, attr, False)
+    return getattr(loads, attr) or None
+
+
 class NetworkKernel:
     """The compiled force path of one network vehicle model (see module doc): its folded
     networks, schedule plan and scalars as arrays."""
@@ -637,62 +700,16 @@ class NetworkKernel:
     def __init__(self, model):
         from ..estimation.nn_model import FORCE_OUTPUTS
 
-        loads = model.loads
-        P, rp, sched = model.params, model.params.rotor, loads.schedule
-        coefs = getattr(loads.coefs, "_coefs", loads.coefs)  # Float32Networks: the set itself
-        C3, W = sched._plan(tuple(FORCE_OUTPUTS))
-        sp = sched.offsets.spline
-        prm = np.zeros(N_PRM)
-        prm[[MASS, RHO, AREA, DIAM, FS, VT, OMEGA, FLOOR, ITER]] = (
-            P.mass, P.rho, P.area, P.diameter, loads.fs, rp.tip_speed, rp.omega,
-            rp.vrs_min_inflow, rp.newton_iterations,
-        )  # fmt: skip
-        prm[[TURNED, V_LO, V_HI, M_POW]] = (
-            sched.sideslip == "wind_frame",
-            sp.lo,
-            sp.hi,
-            sched.offsets.m,
-        )
-        nets = [_net_arrays(coefs._fused(g, tuple(FORCE_OUTPUTS))) for g in ("rotor", "shroud")]
-        box = np.array([v for k in ("alpha", "k", "gamma") for v in coefs.box[k]], dtype=float)
-        srate = np.ascontiguousarray(loads.shr_rate.numpy()[:, :3])
-        self.tables = (
-            prm, sp.knots.numpy().copy(), sp.inner.numpy().copy(), C3.numpy().copy(),
-            _plan_arrays(W.numpy()), nets[0], nets[1], srate, box,
-        )  # fmt: skip
-        L = max(n[2].shape[0] for n in nets)
-        H = nets[0][2].shape[1]
-        if any(n[2].shape[1] != H for n in nets):
-            raise ValueError("rotor and shroud networks of different widths")
-        self._shape = (int(sched.offsets.m), L, H)
+        self.tables, self._shape = model_tables(model, tuple(FORCE_OUTPUTS))
 
     @classmethod
     def for_model(cls, model):
         """The kernel of `model`, or None where it is not a network model the kernel
         reproduces (other loads, networks that are not two-hidden-layer tanh) or numba is
         missing.  Memoised on the load model."""
-        from ..estimation.nn_model import FORCE_OUTPUTS, NetworkLoads
-        from ..surrogate.schedule import OperatingSchedule
+        from ..estimation.nn_model import FORCE_OUTPUTS
 
-        loads = getattr(model, "loads", None)
-        if numba is None or not isinstance(loads, NetworkLoads):
-            return None
-        memo = getattr(loads, "_kernel", None)
-        if memo is not None:  # False: looked at, not reproducible
-            return memo or None
-        if not isinstance(loads.schedule, OperatingSchedule):
-            return None
-        coefs = getattr(loads.coefs, "_coefs", loads.coefs)
-        fused = getattr(coefs, "_fused", None)
-        if fused is None or any(
-            fused(g, tuple(FORCE_OUTPUTS)) is None for g in ("rotor", "shroud")
-        ):
-            return None
-        try:
-            loads._kernel = cls(model)
-        except ValueError:  # a layout `_net_batch` is not written for: the torch path
-            loads._kernel = False
-        return loads._kernel or None
+        return kernel_for(cls, model, "_kernel", tuple(FORCE_OUTPUTS))
 
     def work(self, M: int):
         """Scratch of `_eval` for batches of M samples: schedule inputs (7, 4), features
@@ -761,14 +778,10 @@ class NetworkKernel:
         return np.swapaxes(out, 0, 1), rnorm.T, counts
 
 
-def warm_up() -> bool:
-    """Compile the kernel's entry points (or load them from numba's on-disk cache) for the
-    types `NetworkKernel` passes, on tiny dummy tables: processes started afterwards load
-    them instead of each compiling them (~30 s).  The test suite's controller calls this
-    before its workers start.  Imports no torch.  Returns whether numba is there."""
-    if numba is None:
-        return False
-    m, L, H, n = 3, 2, 4, 4  # sizes are not part of the compiled types
+def dummy_tables():
+    """Tiny tables and (m, L, H) of the real ones' types, for compiling the kernels' entry
+    points (`warm_up`; sizes are not part of the compiled types)."""
+    m, L, H, n = 3, 2, 4, 4
     z = np.zeros
     net = (z((2, L * H)), z(L * H), z((L, H, H)), z((L, H, H)), z((L, H)), z((L, H)),
            np.zeros(L, dtype=np.int64), z(3))  # fmt: skip
@@ -777,12 +790,23 @@ def warm_up() -> bool:
         1.0, 1.2, 0.5, 0.8, 1.0, 150.0, 100.0, 0.01, 2.0, 45.0, m,
     )  # fmt: skip
     knots = np.linspace(0.0, 45.0, n)
-    kernel = NetworkKernel.__new__(NetworkKernel)
-    kernel.tables = (
+    tables = (
         prm, knots, knots[1:-1].copy(), z((n - 1, 4, 3)), z((n - 1, 6, 4 * m + 28)), net, net,
         z((3, 3)), np.array([-1.0, 1.0, 0.0, 10.0, -1.0, 1.0]),
     )  # fmt: skip
-    kernel._shape = (m, L, H)
+    return tables, (m, L, H)
+
+
+def warm_up() -> bool:
+    """Compile the kernel's entry points (or load them from numba's on-disk cache) for the
+    types `NetworkKernel` passes, on tiny dummy tables: processes started afterwards load
+    them instead of each compiling them (~30 s).  The test suite's controller calls this
+    before its workers start.  Imports no torch.  Returns whether numba is there."""
+    if numba is None:
+        return False
+    kernel = NetworkKernel.__new__(NetworkKernel)
+    kernel.tables, kernel._shape = dummy_tables()
+    z = np.zeros
     x, u = z((2, 12)), z((2, 4))
     x[:, 0] = 20.0
     kernel.jacobian(x, u, z((2, 3)))
@@ -858,19 +882,19 @@ def _plan_arrays(W: np.ndarray):
     return np.ascontiguousarray(W.transpose(0, 2, 1))
 
 
-def _net_arrays(fused):
+def _net_arrays(fused, r: int = 3):
     """`export._fused` (L, H, w0, b0, w1, b1, w2, c) as `_net_batch`'s arrays: w0 (2, L H), b0
     (L H,), layer 2 (L, H in, H out) (the blocks of a block-diagonal layer) and its transpose,
-    b1 (L, H), each network's output weights (L, H) and column (L,) among the three force
-    columns, c (3,)."""
+    b1 (L, H), each network's output weights (L, H) and column (L,) among the first r
+    columns (3: the forces), c (r,)."""
     # torch tensors to numpy (this module does not import torch: `warm_up` runs without it)
     L, H, w0, b0, w1, b1, w2, c = (t.numpy() if hasattr(t, "numpy") else t for t in fused)
     if w1.ndim == 2:
         w1 = np.stack([w1[i * H : (i + 1) * H, i * H : (i + 1) * H] for i in range(L)])
-    w2 = w2[:, :3].reshape(L, H, 3)
-    used = np.abs(w2).max(1) > 0  # (L, 3): the column each network writes (folded: one)
+    w2 = w2[:, :r].reshape(L, H, r)
+    used = np.abs(w2).max(1) > 0  # (L, r): the column each network writes (folded: one)
     if (used.sum(1) > 1).any():
-        raise ValueError("a folded network writes more than one force column")
+        raise ValueError("a folded network writes more than one column")
     col = np.where(used.any(1), used.argmax(1), 0).astype(np.int64)
     return (
         np.ascontiguousarray(w0, dtype=float),
@@ -880,5 +904,5 @@ def _net_arrays(fused):
         np.ascontiguousarray(b1, dtype=float).reshape(L, H),
         np.ascontiguousarray(w2[np.arange(L), :, col], dtype=float),
         col,
-        np.ascontiguousarray(c[:3], dtype=float),
+        np.ascontiguousarray(c[:r], dtype=float),
     )
