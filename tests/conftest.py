@@ -37,15 +37,15 @@ def pytest_configure(config):
     (tasks.common.setup_torch): the ops are tiny, and two workers of two threads each on the
     2-core machine spin against each other (three test files: 96-105 -> 66-89 CPU-s, wall
     92-109 -> 68-69 s).  The xdist controller runs no test and does not import torch; it
-    compiles the VT's and the EKF's numba models once before the workers start
-    (`vt_kernel.warm_up`, `ekf_kernel.warm_up`, no torch; ~2 s when numba's on-disk cache
-    holds them), so that the workers and the scripts they start load them instead of each
-    compiling them (~45 s a process on a clean clone)."""
+    compiles the numba kernels once before the workers start (`vt_kernel`, `ekf_kernel`,
+    `kalman_kernel`: each `warm_up`, no torch; ~3 s when numba's on-disk cache holds them),
+    so that the workers and the scripts they start load them instead of each compiling them
+    (~80 s a process on a clean clone)."""
     if not hasattr(config, "workerinput"):
-        from rotorwind.estimation import ekf_kernel, vt_kernel
+        from rotorwind.estimation import ekf_kernel, kalman_kernel, vt_kernel
 
-        vt_kernel.warm_up()
-        ekf_kernel.warm_up()
+        for kernel in (vt_kernel, ekf_kernel, kalman_kernel):
+            kernel.warm_up()
     if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
         return
     import torch

@@ -97,7 +97,9 @@ def test_scalar_gain_against_closed_form():
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_parallel_scan_equals_sequential_recursion(model):
+def test_compiled_recursions_equal_the_numpy_references(model):
+    """`kalman_filter` and `rts_smoother` (compiled, `kalman_kernel`) against the numpy
+    step-by-step references, two candidates, a dropout."""
     rng = np.random.default_rng(3)
     M = 700
     A = rng.standard_normal((M, 3, 3)) * 0.01
@@ -130,9 +132,31 @@ def test_tuning_loglik_equals_the_sequential_filters(model):
     theta = np.array([THETA[model]] * 3) * [[1.0], [3.0], [0.3]]
     d = discretise(model, theta, 0.1, 30.0)
     ll = innovation_loglik_sequential(d, pm)
-    # measured: 0.0 on all four models (same recursion; innovations kept instead of
-    # re-predicted from the filtered states)
+    # compiled against numpy: the same recursion to round-off
     np.testing.assert_allclose(ll, kalman_filter_sequential(d, pm).loglik, rtol=1e-12)
+    assert np.array_equal(ll, kalman_filter(d, pm).loglik)  # with or without the states
+
+
+def test_warm_up_compiles_the_types_the_callers_pass():
+    """kalman_kernel.warm_up's arrays have the callers' types: the filter, smoother and
+    tuning calls add no signature (each would be a compile in every test worker)."""
+    from rotorwind.estimation import kalman_kernel
+
+    assert kalman_kernel.warm_up()
+    names = ("constant_filter", "rts", "varying_filter")
+    before = {f: len(getattr(kalman_kernel, f).signatures) for f in names}
+    rng = np.random.default_rng(1)
+    pm = _pm(rng.standard_normal((50, 3)), 0.01)
+    d = discretise("dryden", np.array([THETA["dryden"]]), 0.01, 30.0)
+    rts_smoother(d, kalman_filter(d, pm))
+    innovation_loglik_sequential(d, pm)
+    from test_smoother_joint import _problem
+
+    from rotorwind.estimation.linear_gaussian import tv_smoother_compiled
+
+    tv_smoother_compiled(_problem(N=20, correlated=False)[0])
+    after = {f: len(getattr(kalman_kernel, f).signatures) for f in names}
+    assert after == before and min(before.values()) >= 1, (before, after)
 
 
 def test_covariance_grows_in_a_dropout_and_shrinks_when_it_ends():

@@ -17,7 +17,7 @@ from rotorwind.estimation.linear_gaussian import (
     TimeVarying,
     decorrelate,
     tv_smoother,
-    tv_smoother_scan,
+    tv_smoother_compiled,
 )
 from rotorwind.estimation.nn_model import network_model
 from rotorwind.estimation.smoother import linearise_dynamics
@@ -161,13 +161,14 @@ def test_joint_config_errors_name_the_key():
     assert AccelFilterConfig.from_config(accel, (0.1,) * 12).joint is None  # causal filter: none
 
 
-def test_parallel_scan_equals_the_sequential_recursion():
-    """The production scan (tv_smoother_scan) against the step-by-step reference."""
+def test_compiled_smoother_equals_the_sequential_recursion():
+    """The production recursion (tv_smoother_compiled, `kalman_kernel`) against the numpy
+    step-by-step reference."""
     tv, W = _problem(N=203, correlated=True)
     n = tv.b.shape[1]
     model = decorrelate(tv, W[:, :n, n:])
     xs, Ps, ll = tv_smoother(model)
-    xs2, Ps2, ll2 = tv_smoother_scan(model)
+    xs2, Ps2, ll2 = tv_smoother_compiled(model)
     assert np.abs(xs - xs2).max() <= 1e-11 * np.abs(xs).max()  # measured 3e-15 absolute
     assert np.abs(Ps - Ps2).max() <= 1e-11 * np.abs(Ps).max()
     assert ll2 == pytest.approx(ll, rel=1e-12)

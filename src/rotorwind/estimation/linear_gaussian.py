@@ -1,5 +1,7 @@
 """Kalman filter, Rauch-Tung-Striebel smoother and innovation likelihood of the linearised
-wind problem (numpy; the small-matrix recursion, batched over K parameter candidates).
+wind problem, batched over K parameter candidates: the production recursions are compiled
+(`kalman_kernel`), the numpy step-by-step ones (`*_sequential`, `tv_filter`, `tv_smoother`)
+are their references.
 
 The accelerometer model linearised at a trajectory w_bar,
     z_n = g(x_n, u_n, w_bar_n) + J_n (w_n - w_bar_n) + v_n,   v_n ~ N(0, R_n),
@@ -18,15 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .scan import prefix_scan
+from .kalman_kernel import constant_filter, rts, varying_filter
 from .wind_process import Discrete
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 _MAX_COND = 1e12  # a block whose information is this ill-conditioned carries no measurement
-try:  # the gufunc np.linalg.inv calls (numpy >= 1.8); its absence only costs speed
-    from numpy.linalg._umath_linalg import inv as _INV
-except ImportError:  # pragma: no cover
-    _INV = None
 
 
 @dataclass
@@ -68,12 +66,6 @@ def _solve(a, b):
     ulp on the accelerometer record moves it by 1.3e-8), 1e-5 of the smallest paper bar."""
     a, b = np.ascontiguousarray(a), np.ascontiguousarray(b)
     return torch.linalg.solve(torch.from_numpy(a), torch.from_numpy(b)).numpy()
-
-
-def _inv3(S):
-    """np.linalg.inv of a stack without its Python wrapper (same LAPACK gufunc, same bits;
-    ~40 % of the wrapper's cost on (K, 3, 3) in the tuning's per-step loop)."""
-    return _INV(S, signature="d->d") if _INV is not None else np.linalg.inv(S)
 
 
 def _T(a):
@@ -135,88 +127,31 @@ def kalman_filter_sequential(model: Discrete, pm: PseudoMeasurements) -> FilterR
 
 def innovation_loglik_sequential(model: Discrete, pm: PseudoMeasurements) -> np.ndarray:
     """The innovation log-likelihood (K,) of `kalman_filter_sequential` alone (the tuning's
-    objective): the same recursion, keeping each step's innovation and its covariance instead
-    of the states (no `_finish`)."""
-    F, Q, C = model.F, model.Q, model.C
+    objective): the same recursion, compiled, storing no states."""
+    return _constant_filter(model, pm, False)[-1]
+
+
+def _c(a, dtype=np.float64):
+    return np.ascontiguousarray(a, dtype=dtype)
+
+
+def _constant_filter(model: Discrete, pm: PseudoMeasurements, store: bool):
+    F, Q, C = (_c(a) for a in (model.F, model.Q, model.C))
     K, n = F.shape[0], F.shape[-1]
-    M = len(pm.m)
-    es, Ss = np.zeros((M, K, 3)), np.broadcast_to(np.eye(3), (M, K, 3, 3)).copy()
-    x, P = np.zeros((K, n, 1)), model.P0.copy()
-    Ft, Ct = _T(F).copy(), _T(C).copy()
-    m, R = pm.m[..., None], pm.R
-    ok = pm.ok.tolist()
-    for k in range(M):
-        if k:
-            x = F @ x
-            P = F @ P @ Ft + Q
-        if ok[k]:
-            PCt = P @ Ct
-            S = C @ PCt + R[k]
-            e = m[k] - C @ x
-            G = PCt @ _inv3(S)
-            x = x + G @ e
-            P = P - G @ _T(PCt)
-            if k % 16 == 0:  # keep P symmetric against round-off
-                P = _sym(P)
-            es[k], Ss[k] = e[..., 0], S
-    return innovation_loglik(es, Ss, pm.ok)
-
-
-def _filter_op(a, b):
-    """(A, b, C, eta, J) of a (earlier) then b (later): Sarkka & Garcia-Fernandez 2021, Lemma 8."""
-    Ai, bi, Ci, ei, Ji = a
-    Aj, bj, Cj, ej, Jj = b
-    n = Ai.shape[-1]
-    Y = np.eye(n) + Jj @ Ci  # (I + C_i J_j)^T
-    rhs = np.concatenate([_T(Aj), (ej - (Jj @ bi[..., None])[..., 0])[..., None], Jj @ Ai], -1)
-    Z = _solve(Y, rhs)
-    AjM = _T(Z[..., :n])  # A_j (I + C_i J_j)^-1
-    AiT = _T(Ai)
-    return (
-        AjM @ Ai,
-        (AjM @ (bi + (Ci @ ej[..., None])[..., 0])[..., None])[..., 0] + bj,
-        AjM @ Ci @ _T(Aj) + Cj,
-        (AiT @ Z[..., n : n + 1])[..., 0] + ei,
-        AiT @ Z[..., n + 1 :] + Ji,
-    )
-
-
-def _filter_identity(n, K):
-    def make(shape):
-        return (
-            np.broadcast_to(np.eye(n), (*shape, K, n, n)).copy(),
-            np.zeros((*shape, K, n)),
-            np.zeros((*shape, K, n, n)),
-            np.zeros((*shape, K, n)),
-            np.zeros((*shape, K, n, n)),
-        )
-
-    return make
+    M, d = pm.m.shape
+    shape = (M, K) if store else (0, K)
+    out = (
+        np.zeros((*shape, n)), np.zeros((*shape, n, n)), np.zeros((*shape, n)),
+        np.zeros((*shape, n, n)), np.zeros((*shape, d)), np.zeros((*shape, d, d)), np.zeros(K),
+    )  # fmt: skip
+    R, ok = _c(pm.R), _c(pm.ok, np.bool_)
+    constant_filter(F, Q, C, _c(model.P0), _c(pm.m), R, ok, store, *out)
+    return out
 
 
 def kalman_filter(model: Discrete, pm: PseudoMeasurements) -> FilterResult:
-    """The Kalman filter as a parallel prefix scan (same result as the sequential one)."""
-    F, Q, C = model.F, model.Q, model.C
-    K, n = F.shape[0], F.shape[-1]
-    M = len(pm.m)
-    ok = pm.ok[:, None, None, None]
-    # Prior of each step: P0 at the first, Q (from a known previous state) after.
-    Pm = np.concatenate([model.P0[None], np.broadcast_to(Q, (M - 1, K, n, n))])
-    Fk = np.concatenate([np.zeros((1, K, n, n)), np.broadcast_to(F, (M - 1, K, n, n))])
-    H = np.broadcast_to(C, (M, K, 3, n))
-    S = H @ Pm @ _T(H) + pm.R[:, None]
-    Sinv_H = _solve(S, H)  # S^-1 H
-    G = Pm @ _T(Sinv_H)  # gain
-    IKH = np.eye(n) - G @ H
-    y = pm.m[:, None, :, None]
-    A = np.where(ok, IKH @ Fk, Fk)
-    b = np.where(ok[..., 0], (G @ y)[..., 0], 0.0)
-    Cm = np.where(ok, _sym(IKH @ Pm), Pm)
-    FtHt = _T(Fk) @ _T(H)
-    eta = np.where(ok[..., 0], (FtHt @ _solve(S, y))[..., 0], 0.0)
-    J = np.where(ok, FtHt @ Sinv_H @ Fk, 0.0)
-    _, xf, Pf, _, _ = prefix_scan((A, b, Cm, eta, J), _filter_op, _filter_identity(n, K))
-    return _finish(model, pm, xf, _sym(Pf))
+    """The Kalman filter of `kalman_filter_sequential`, compiled (`kalman_kernel`)."""
+    return FilterResult(*_constant_filter(model, pm, True))
 
 
 def innovation_loglik(e, S, ok) -> np.ndarray:
@@ -228,43 +163,13 @@ def innovation_loglik(e, S, ok) -> np.ndarray:
     return -0.5 * (quad + logdet + 3 * LOG_2PI).sum(0)
 
 
-def _smoother_elements(model: Discrete, fr: FilterResult):
-    """(E, g, L) of each step: the backward kernel p(s_k | s_k+1, y_0..k)."""
-    E = _T(_solve(fr.Pp[1:], model.F @ fr.Pf[:-1]))  # Pf F^T Pp+^-1
-    g = fr.xf[:-1] - (E @ fr.xp[1:, ..., None])[..., 0]
-    L = _sym(fr.Pf[:-1] - E @ fr.Pp[1:] @ _T(E))
-    zero = np.zeros_like(E[:1])
-    return (
-        np.concatenate([E, zero]),
-        np.concatenate([g, fr.xf[-1:]]),
-        np.concatenate([L, fr.Pf[-1:]]),
-    )
-
-
-def _smoother_op(acc, new):
-    """Suffix combination: acc holds the later steps, new is the earlier one."""
-    Ej, gj, Lj = acc
-    Ei, gi, Li = new
-    return (Ei @ Ej, (Ei @ gj[..., None])[..., 0] + gi, Ei @ Lj @ _T(Ei) + Li)
-
-
-def _smoother_identity(n, K):
-    def make(shape):
-        return (
-            np.broadcast_to(np.eye(n), (*shape, K, n, n)).copy(),
-            np.zeros((*shape, K, n)),
-            np.zeros((*shape, K, n, n)),
-        )
-
-    return make
-
-
 def rts_smoother(model: Discrete, fr: FilterResult):
-    """Fixed-interval Rauch-Tung-Striebel smoother as a suffix scan: xs (M, K, n), Ps."""
-    E, g, L = _smoother_elements(model, fr)
-    n, K = E.shape[-1], E.shape[1]
-    _, xs, Ps = prefix_scan((E[::-1], g[::-1], L[::-1]), _smoother_op, _smoother_identity(n, K))
-    return xs[::-1], _sym(Ps[::-1])
+    """Fixed-interval Rauch-Tung-Striebel smoother (`rts_smoother_sequential`, compiled):
+    xs (M, K, n), Ps."""
+    xs, Ps = np.empty_like(fr.xf), np.empty_like(fr.Pf)
+    states = (_c(a) for a in (fr.xf, fr.Pf, fr.xp, fr.Pp))
+    rts(_c(model.F)[None], False, *states, xs, Ps)
+    return xs, Ps
 
 
 def rts_smoother_sequential(model: Discrete, fr: FilterResult):
@@ -369,57 +274,13 @@ def tv_smoother(model: TimeVarying):
     return xs, Ps, ll
 
 
-def _tv_predict(model: TimeVarying, xf, Pf):
-    """Predictions xp, Pp (N, n[, n]) from the filtered states (s_0|-1 = m0, P0)."""
-    F, b = model.F[:-1], model.b[:-1]
-    xp = np.concatenate([model.m0[None], (F @ xf[:-1, :, None])[..., 0] + b])
-    Pp = np.concatenate([model.P0[None], _sym(F @ Pf[:-1] @ _T(F) + model.Q[:-1])])
-    return xp, Pp
-
-
-def tv_filter_scan(model: TimeVarying):
-    """`tv_filter` as a parallel prefix scan (Sarkka & Garcia-Fernandez 2021, Lemma 7 with an
-    offset): the same (xf, Pf, xp, Pp, loglik) with ~2 sqrt(N) vectorised steps, not N."""
+def tv_smoother_compiled(model: TimeVarying):
+    """`tv_smoother`, compiled (`kalman_kernel`): xs (N, n), Ps (N, n, n), loglik."""
     N, n = model.b.shape
-    ok = model.ok[:, None, None]
-    # Each step's prior given the previous state: N(F s + b, Q); the first: N(m0, P0).
-    Pm = np.concatenate([model.P0[None], model.Q[:-1]])
-    Fk = np.concatenate([np.zeros((1, n, n)), model.F[:-1]])
-    u = np.concatenate([model.m0[None], model.b[:-1]])
-    H, R = model.H, model.R
-    S = H @ Pm @ _T(H) + R
-    Sinv_H = _solve(S, H)
-    G = Pm @ _T(Sinv_H)
-    IKH = np.eye(n) - G @ H
-    r = model.y - (H @ u[..., None])[..., 0]  # measurement less the offset's prediction
-    A = np.where(ok, IKH @ Fk, Fk)
-    b = u + np.where(ok[..., 0], (G @ r[..., None])[..., 0], 0.0)
-    C = np.where(ok, _sym(IKH @ Pm), Pm)
-    FtHt = _T(Fk) @ _T(H)
-    eta = np.where(ok[..., 0], (FtHt @ _solve(S, r[..., None]))[..., 0], 0.0)
-    J = np.where(ok, FtHt @ Sinv_H @ Fk, 0.0)
-    elems = tuple(a[:, None] for a in (A, b, C, eta, J))  # a candidate axis for the operator
-    _, xf, Pf, _, _ = prefix_scan(elems, _filter_op, _filter_identity(n, 1))
-    xf, Pf = xf[:, 0], _sym(Pf[:, 0])
-    xp, Pp = _tv_predict(model, xf, Pf)
-    e = model.y - (H @ xp[..., None])[..., 0]
-    Se = H @ Pp @ _T(H) + R
-    sel = np.flatnonzero(model.ok)
-    _, logdet = np.linalg.slogdet(Se[sel])
-    quad = np.einsum("mi,mi->m", e[sel], _solve(Se[sel], e[sel, :, None])[..., 0])
-    ll = -0.5 * float((quad + logdet + e.shape[1] * LOG_2PI).sum())
-    return xf, Pf, xp, Pp, ll
-
-
-def tv_smoother_scan(model: TimeVarying):
-    """`tv_smoother` with both passes as parallel scans: xs (N, n), Ps (N, n, n), loglik."""
-    xf, Pf, xp, Pp, ll = tv_filter_scan(model)
-    E = _T(_solve(Pp[1:], model.F[:-1] @ Pf[:-1]))  # Pf F^T Pp+^-1
-    g = xf[:-1] - (E @ xp[1:, :, None])[..., 0]
-    L = _sym(Pf[:-1] - E @ Pp[1:] @ _T(E))
-    E = np.concatenate([E, np.zeros_like(E[:1])])[::-1, None]
-    g = np.concatenate([g, xf[-1:]])[::-1, None]
-    L = np.concatenate([L, Pf[-1:]])[::-1, None]
-    n = xf.shape[1]
-    _, xs, Ps = prefix_scan((E, g, L), _smoother_op, _smoother_identity(n, 1))
-    return xs[::-1, 0], _sym(Ps[::-1, 0]), ll
+    st = [np.zeros((N, n)), np.zeros((N, n, n)), np.zeros((N, n)), np.zeros((N, n, n))]
+    args = [_c(a) for a in (model.F, model.b, model.Q, model.H, model.R, model.y)]
+    m0, P0 = _c(model.m0), _c(model.P0)
+    ll = varying_filter(*args, m0, P0, _c(model.ok, np.bool_), *st)
+    xs, Ps = np.empty((N, 1, n)), np.empty((N, 1, n, n))
+    rts(args[0][:, None].copy(), True, *(a[:, None] for a in st), xs, Ps)
+    return xs[:, 0], Ps[:, 0], float(ll)

@@ -30,7 +30,7 @@ from ..errors import RotorwindError
 from ..mathops import unpack
 from ..vehicle.dynamics import attitude_trig, rigid_body_rhs, rotation_body_to_ned
 from .ekf_accel import AccelFilterConfig, AccelKalmanFilter, JointConfig
-from .linear_gaussian import TimeVarying, decorrelate, tv_smoother_scan
+from .linear_gaussian import TimeVarying, decorrelate, tv_smoother_compiled
 from .wind_process import discretise
 
 __all__ = ["AccelFilterConfig", "JointConfig", "WindSmoother"]
@@ -162,7 +162,7 @@ class WindSmoother(AccelKalmanFilter):
             tv, nw = joint_model(
                 lin, disc, x, z, x_bar, w, ok, dt, self.sigma_x2, self.cfg.accel_sigma, jcfg
             )
-            xs, Ps, ll = tv_smoother_scan(tv)
+            xs, Ps, ll = tv_smoother_compiled(tv)
             w_new = xs[:, :nw] @ disc.C[0].T
             if not np.isfinite(w_new).all():
                 raise RotorwindError(f"SMOOTHER: non-finite wind estimate (joint pass {p + 1})")

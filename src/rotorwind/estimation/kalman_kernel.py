@@ -1,0 +1,266 @@
+"""The linear-Gaussian recursions of `ekf_accel` and `smoother`, compiled (numba, issue 14):
+the Kalman filter, its innovation likelihood and the Rauch-Tung-Striebel smoother, step by
+step.
+
+The numpy versions spend their time in call overhead on 3- to 17-state matrices: ~15 calls a
+step sequentially (`linear_gaussian.kalman_filter_sequential`, `tv_filter`), or the
+associative scans that batched those calls (~2 sqrt(N) operator calls on stacks, which did
+about 3x the arithmetic: 1.1 s of the smoother's 4.5 s on case 3).  Compiled, the plain
+recursion costs its arithmetic: a few microseconds a step.  The numpy step-by-step versions
+stay as the references (`tests/test_ekf_accel.py`, `tests/test_smoother_joint.py`).
+
+Linear solves are LU with partial pivoting (LAPACK's gesv, as `np.linalg.solve`); log det S
+comes from the same factors.  A singular matrix gives inf/nan, which the callers report
+(a non-finite wind estimate is an error there).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .vt_kernel import _jit, _jit_fast, numba
+
+LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+@_jit
+def _lu_solve(A, B):
+    """A X = B: A (n, n) is overwritten by its LU factors, B (n, m) by X (partial pivoting).
+    Returns log |det A|."""
+    n, m = A.shape[0], B.shape[1]
+    logdet = 0.0
+    for j in range(n):
+        p, best = j, abs(A[j, j])
+        for i in range(j + 1, n):
+            if abs(A[i, j]) > best:
+                p, best = i, abs(A[i, j])
+        if p != j:
+            for k in range(n):
+                A[j, k], A[p, k] = A[p, k], A[j, k]
+            for c in range(m):
+                B[j, c], B[p, c] = B[p, c], B[j, c]
+        piv = A[j, j]
+        logdet += math.log(abs(piv))
+        for i in range(j + 1, n):
+            f = A[i, j] / piv
+            A[i, j] = f
+            for k in range(j + 1, n):
+                A[i, k] -= f * A[j, k]
+            for c in range(m):
+                B[i, c] -= f * B[j, c]
+    for c in range(m):
+        for i in range(n - 1, -1, -1):
+            t = B[i, c]
+            for k in range(i + 1, n):
+                t -= A[i, k] * B[k, c]
+            B[i, c] = t / A[i, i]
+    return logdet
+
+
+@_jit_fast
+def _mm(A, B, out, t: bool):
+    """out = A B (t: A B^T), loops whose innermost index is contiguous in both operands
+    (numpy's products cost ~1 us a call at these sizes)."""
+    n, p = A.shape
+    if t:
+        for i in range(n):
+            for j in range(B.shape[0]):
+                acc = 0.0
+                for k in range(p):
+                    acc += A[i, k] * B[j, k]
+                out[i, j] = acc
+        return
+    m = B.shape[1]
+    for i in range(n):
+        for j in range(m):
+            out[i, j] = 0.0
+        for k in range(p):
+            a = A[i, k]
+            if a != 0.0:  # F and C are sparse (axis blocks, a few observed states)
+                for j in range(m):
+                    out[i, j] += a * B[k, j]
+
+
+@_jit
+def _mv(A, x, out):
+    """out = A x."""
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for k in range(A.shape[1]):
+            acc += A[i, k] * x[k]
+        out[i] = acc
+
+
+@_jit
+def _predict(F, Q, x, P, tmp, xt):
+    """(x, P) <- (F x, F P F^T + Q) in place, F P F^T as F (F P)^T (P symmetric) so that
+    both products skip F's zeros; tmp (n, n), xt (n,) scratch."""
+    _mv(F, x, xt)
+    x[:] = xt
+    _mm(F, P, tmp, False)
+    _mm(F, tmp.T.copy(), P, False)
+    P += Q
+
+
+@_jit
+def _update(x, P, H, R, y, e, S, work):
+    """The measurement update of (x, P) by y = H s + v, v ~ N(0, R), in place: e, S the
+    innovation and its covariance (written); work = (P H^T (n, d), S's factors (d, d),
+    S^-1 [H P | e] (d, n + 1)).  Returns the step's log-likelihood term."""
+    PHt, A, X = work
+    n, d = x.shape[0], y.shape[0]
+    _innovation(x, P, H, R, y, e, S, PHt)
+    A[:] = S
+    for i in range(d):
+        for j in range(n):
+            X[i, j] = PHt[j, i]
+        X[i, n] = e[i]
+    logdet = _lu_solve(A, X)
+    quad = 0.0
+    for i in range(d):
+        quad += e[i] * X[i, n]
+    for i in range(n):
+        acc = 0.0
+        for k in range(d):
+            acc += PHt[i, k] * X[k, n]
+        x[i] += acc
+        for j in range(n):
+            acc = 0.0
+            for k in range(d):
+                acc += PHt[i, k] * X[k, j]
+            P[i, j] -= acc
+    for i in range(n):  # symmetric against round-off
+        for j in range(i):
+            P[i, j] = P[j, i] = 0.5 * (P[i, j] + P[j, i])
+    return -0.5 * (quad + logdet + d * LOG_2PI)
+
+
+@_jit
+def _innovation(x, P, H, R, y, e, S, PHt):
+    """e = y - H x, S = H P H^T + R (PHt = P H^T = (H P)^T written, P symmetric)."""
+    HP = np.empty((H.shape[0], P.shape[0]))
+    _mm(H, P, HP, False)
+    PHt[:] = HP.T
+    _mm(H, PHt, S, False)
+    S += R
+    _mv(H, x, e)
+    for i in range(e.shape[0]):
+        e[i] = y[i] - e[i]
+
+
+@_jit
+def constant_filter(F, Q, C, P0, m, R, ok, store, xf, Pf, xp, Pp, e, S, ll):
+    """Kalman filter of K candidate models s_k+1 = F s_k + w (Q), m_k = C s_k + v (R_k),
+    s_0 ~ N(0, P0): F, Q, P0 (K, n, n), C (K, d, n); m (M, d), R (M, d, d), ok (M,) bool.
+    Writes ll (K,) and, with `store`, the filtered and predicted states and covariances
+    (M, K, n[, n]), the innovations e (M, K, d) and their covariances S (M, K, d, d)
+    (`linear_gaussian.FilterResult`)."""
+    K, n = F.shape[0], F.shape[1]
+    M, d = m.shape
+    ek, Sk = np.zeros(d), np.zeros((d, d))
+    x, P, tmp, xt = np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros(n)
+    work = (np.zeros((n, d)), np.zeros((d, d)), np.zeros((d, n + 1)))
+    for c in range(K):
+        x[:] = 0.0
+        P[:] = P0[c]
+        ll[c] = 0.0
+        for k in range(M):
+            if k:
+                _predict(F[c], Q[c], x, P, tmp, xt)
+            if store:
+                xp[k, c], Pp[k, c] = x, P
+            if ok[k]:
+                ll[c] += _update(x, P, C[c], R[k], m[k], ek, Sk, work)
+            else:
+                _innovation(x, P, C[c], R[k], m[k], ek, Sk, work[0])
+            if store:
+                xf[k, c], Pf[k, c] = x, P
+                e[k, c], S[k, c] = ek, Sk
+
+
+@_jit
+def rts(F, vary, xf, Pf, xp, Pp, xs, Ps):
+    """Rauch-Tung-Striebel smoother of K candidates from the filter's (M, K, n[, n]) states:
+    F (T, K, n, n) the transition from step k to k+1, F[k] where `vary`, else F[0] (T = 1, a
+    constant model).  Writes xs, Ps (M, K, n[, n])."""
+    M, K, n = xf.shape
+    Gt, A, D, tmp, dx = (np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),
+                         np.zeros((n, n)), np.zeros(n))  # fmt: skip
+    for c in range(K):
+        xs[M - 1, c], Ps[M - 1, c] = xf[M - 1, c], Pf[M - 1, c]
+        for k in range(M - 2, -1, -1):
+            _mm(F[k if vary else 0, c], Pf[k, c], Gt, False)  # -> Pp^-1 F Pf = G^T
+            A[:] = Pp[k + 1, c]
+            _lu_solve(A, Gt)
+            for i in range(n):
+                dx[i] = xs[k + 1, c, i] - xp[k + 1, c, i]
+                for j in range(n):
+                    D[i, j] = Ps[k + 1, c, i, j] - Pp[k + 1, c, i, j]
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += Gt[j, i] * dx[j]
+                xs[k, c, i] = xf[k, c, i] + acc
+            _mm(D, Gt, tmp, False)  # (Ps - Pp) G^T, then G of it
+            for i in range(n):
+                for j in range(n):
+                    acc = 0.0
+                    for q in range(n):
+                        acc += Gt[q, i] * tmp[q, j]
+                    A[i, j] = Pf[k, c, i, j] + acc
+            for i in range(n):
+                for j in range(n):
+                    Ps[k, c, i, j] = 0.5 * (A[i, j] + A[j, i])
+
+
+@_jit
+def varying_filter(F, b, Q, H, R, y, m0, P0, ok, xf, Pf, xp, Pp):
+    """Kalman filter of a time-varying model (`linear_gaussian.TimeVarying`, one candidate):
+    writes (N, n[, n]) filtered and predicted states; returns the innovation log-likelihood."""
+    N, n = b.shape
+    d = y.shape[1]
+    x, P, tmp, xt = m0.copy(), P0.copy(), np.zeros((n, n)), np.zeros(n)
+    ek, Sk = np.zeros(d), np.zeros((d, d))
+    work = (np.zeros((n, d)), np.zeros((d, d)), np.zeros((d, n + 1)))
+    ll = 0.0
+    for k in range(N):
+        xp[k], Pp[k] = x, P
+        if ok[k]:
+            ll += _update(x, P, H[k], R[k], y[k], ek, Sk, work)
+        xf[k], Pf[k] = x, P
+        _predict(F[k], Q[k], x, P, tmp, xt)
+        x += b[k]
+    return ll
+
+
+def warm_up() -> bool:
+    """Compile the recursions (or load them from numba's cache) for the types
+    `linear_gaussian` passes (C-contiguous float64, bool masks).  Imports no torch.  Returns
+    whether numba is there."""
+    if numba is None:
+        return False
+    z, K, n, d, M = np.zeros, 1, 2, 2, 3
+    I_n, I_d = np.tile(np.eye(n), (K, 1, 1)), np.tile(np.eye(d), (M, 1, 1))
+    ok = np.ones(M, dtype=np.bool_)
+    st = [
+        z((M, K, n)),
+        np.tile(np.eye(n), (M, K, 1, 1)),
+        z((M, K, n)),
+        np.tile(np.eye(n), (M, K, 1, 1)),
+    ]
+    for store in (True, False):
+        out = (*(a.copy() for a in st), z((M, K, d)), z((M, K, d, d)), z(K))
+        constant_filter(I_n, I_n, I_n.copy(), I_n.copy(), z((M, d)), I_d, ok, store, *out)
+    rts(I_n[None].copy(), False, *st, *(a.copy() for a in st[:2]))
+    tv = (
+        np.tile(np.eye(n), (M, 1, 1)),
+        z((M, n)),
+        np.tile(np.eye(n), (M, 1, 1)),
+        np.tile(np.eye(n), (M, 1, 1)),
+        I_d,
+        z((M, d)),
+    )
+    varying_filter(*tv, z(n), np.eye(n), ok, z((M, n)), z((M, n, n)), z((M, n)), z((M, n, n)))
+    return True
