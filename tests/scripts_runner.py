@@ -1,16 +1,16 @@
-"""Run one of scripts/ as a user would: a fresh interpreter, the real Hydra entry point."""
+"""Run one of scripts/ as a user would: the real Hydra entry point in its own process, forked
+from a server that has the imports done (`rotorwind.tasks.forked`: ~7-9 CPU-s a run less
+than a fresh interpreter; the packaging tests still start fresh interpreters)."""
 
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 
 from rotorwind.paths import ROOT
+from rotorwind.tasks import forked
 
 
 def run_script(name: str, *args: str, cwd=ROOT, timeout: float = 300):
     """`python scripts/<name>.py args...` in cwd; the CompletedProcess (text output)."""
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
-    cmd = [sys.executable, str(ROOT / "scripts" / f"{name}.py"), *args]
-    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    return forked.run(ROOT / "scripts" / f"{name}.py", args, cwd=cwd, env=env, timeout=timeout)

@@ -3,8 +3,10 @@
 Every stage after the trim check is its own run of the shipped script (train.py,
 verify_surrogates.py, simulate.py, estimate.py) with the same vehicle config, the same Hydra
 search path and the vehicle.* overrides of the pipeline's command line, so what the pipeline does
-is what a user typing those commands gets.  The networks go to out_dir/checkpoints, never into the
-shipped checkpoints/; out_dir/pipeline.json collects what each stage wrote.
+is what a user typing those commands gets.  Each runs in its own process, forked from a server
+that has the imports done (`forked`: ~8 CPU-s a stage less than a fresh interpreter).  The
+networks go to out_dir/checkpoints, never into the shipped checkpoints/; out_dir/pipeline.json
+collects what each stage wrote.
 """
 
 from __future__ import annotations
@@ -13,7 +15,6 @@ import json
 import logging
 import re
 import shlex
-import subprocess
 import sys
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from ..config import number, to_plain
 from ..errors import ConfigError, RotorwindError
 from ..paths import CHECKPOINT_DIR
 from ..vehicle.params import VehicleParams
+from . import forked
 from .trim_table import trim_rows
 
 log = logging.getLogger(__name__)
@@ -85,7 +87,7 @@ class Stages:
         cmd = [sys.executable, str(self.scripts_dir / f"{script}.py"), *self.inherited, *args]
         self.commands.append(shlex.join(cmd))
         log.info("%s: %s", stage, shlex.join(cmd))
-        code = subprocess.run(cmd).returncode
+        code = forked.run(cmd[1], cmd[2:], capture=False).returncode
         if code:
             raise RotorwindError(f"stage {stage!r} failed (exit status {code}): {shlex.join(cmd)}")
 
