@@ -140,9 +140,13 @@ def test_installed_wheel_runs_from_another_folder(tmp_path):
     )
     assert all(Path(x).is_relative_to(site) for x in where.split()), where
     run("scripts/simulate.py", "case=case3", "case.duration_s=3", "hydra.run.dir=sim")
-    run("scripts/estimate.py", "log=sim/flight.npz", "score_from_s=1", "hydra.run.dir=est")
+    # the VT on the torch model: the installed copy's compiled kernels would be compiled
+    # afresh (numba's cache is per source path; ~25 s for the default smoother's), and what
+    # is tested is that the configs and networks are found
+    est_args = ["estimator=vt", "estimator.kernel=torch", "score_from_s=1"]
+    run("scripts/estimate.py", "log=sim/flight.npz", *est_args, "hydra.run.dir=est")
     est = json.loads((work / "est" / "estimate.json").read_text())
-    assert est["estimator"] == "smoother" and len(est["rmse_mps"]) == 3
+    assert est["estimator"] == "vt" and len(est["rmse_mps"]) == 3
     hydra_cfg = yaml.safe_load((work / "sim" / ".hydra" / "hydra.yaml").read_text())
     sources = hydra_cfg["hydra"]["runtime"]["config_sources"]
     assert {"path": "rotorwind.conf", "schema": "pkg", "provider": "main"} in sources
