@@ -23,7 +23,7 @@ from rotorwind.estimation.base import stack_logs
 from rotorwind.estimation.ekf import EKFConfig, KalmanBucyFilter
 from rotorwind.estimation.nn_model import network_model
 from rotorwind.flight.sensors import PAPER_STATE_SIGMA
-from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
+from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.vehicle.dynamics import AnalyticLoads, VehicleModel
 from rotorwind.vehicle.params import default_vehicle
 
@@ -111,7 +111,7 @@ def test_linear_controls_follow_the_closed_loop(calm_plan):
 def test_solvers_agree_with_linear_controls_and_scaled_process_noise():
     log = _plan_flight(noise=True, duration=1.6)  # through the first corner's blend (0.5-1.5 s)
     params = default_vehicle()
-    model = network_model(params, AnalyticCoefficientSet(params))
+    model = network_model(params, load_coefficient_set(None, params))
     batch = stack_logs([log], "state", "state")
     out = []
     for solver in ("sequential", "parallel"):
@@ -164,7 +164,7 @@ def test_design_airspeed():
     # the filter's design speed: that airspeed where q depends on it, V_ref (q = sigma_w^2)
     # where it does not (exponent 0: nothing to compute at every gain design)
     params = default_vehicle()
-    model = network_model(params, AnalyticCoefficientSet(params))
+    model = network_model(params, load_coefficient_set(None, params))
     scaled = EKFConfig(state_sigma=PAPER_STATE_SIGMA, wind_process_exponent=1.0)
     np.testing.assert_array_equal(KalmanBucyFilter(model, scaled).design_speed(x, w), V)
     paper = KalmanBucyFilter(model, EKFConfig(state_sigma=PAPER_STATE_SIGMA))

@@ -19,6 +19,7 @@ from rotorwind.estimation.ekf import EKFConfig, KalmanBucyFilter
 from rotorwind.estimation.nn_model import network_model
 from rotorwind.flight.sensors import PAPER_STATE_SIGMA
 from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
+from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.vehicle.params import default_vehicle
 
 TOL_MPS = 1e-9
@@ -32,7 +33,7 @@ def _flight(duration, seed):
 @pytest.fixture(scope="module")
 def model():
     params = default_vehicle()
-    return network_model(params, AnalyticCoefficientSet(params))
+    return network_model(params, load_coefficient_set(None, params))
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ from rotorwind.estimation.ekf_gain import kalman_bucy_gain
 from rotorwind.estimation.ekf_startup import startup_schedule
 from rotorwind.estimation.nn_model import network_model
 from rotorwind.flight.sensors import PAPER_STATE_SIGMA
-from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
+from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.vehicle.params import default_vehicle
 
 SIGMA_W0 = 3.0  # m/s, the shipped prior (conf/estimator/ekf.yaml)
@@ -81,7 +81,7 @@ def test_startup_longer_than_the_flight_never_ends():
 @pytest.fixture(scope="module")
 def model():
     params = default_vehicle()
-    return network_model(params, AnalyticCoefficientSet(params))
+    return network_model(params, load_coefficient_set(None, params))
 
 
 @pytest.fixture(scope="module")
