@@ -19,7 +19,6 @@ def test_submitit_local_sweep_two_seeds(tmp_path):
         "cases=[case2]",
         "seed=0,1",
         "duration_s=3",
-        "coefficients=analytic",
         "estimators=[vt,ekf]",
         f"hydra.sweep.dir={tmp_path}",
         cwd=tmp_path,

@@ -105,9 +105,7 @@ def _cfg(overrides):
 
 @pytest.mark.slow
 def test_evaluate_end_to_end_shortened(tmp_path):
-    cfg = _cfg(
-        ["cases=[case1,case3]", "duration_s=3.0", "coefficients=analytic", "estimators=[vt,ekf]"]
-    )
+    cfg = _cfg(["cases=[case1,case3]", "duration_s=3.0", "estimators=[vt,ekf]"])
     res = evaluate(cfg, tmp_path)
     saved = json.loads((tmp_path / "results.json").read_text())
     for name in ("case1", "case3"):
@@ -151,7 +149,7 @@ def _check_against_a_direct_run(cfg, saved, name):
     truth_mean = log.wind_true[mask].mean(0)
     np.testing.assert_allclose(saved_case["truth"]["mean_mps"], truth_mean, atol=1e-12)
     params = VehicleParams.from_config(plain["vehicle"])
-    coefs = coefficient_set("analytic", params)
+    coefs = coefficient_set(plain.get("coefficients", "networks"), params, plain.get("checkpoints"))
     for est_name in ("vt", "ekf"):
         ec = estimator_config(plain, est_name, case, variant)
         design = SensorNoise.from_config(plain["sensors"])

@@ -53,7 +53,6 @@ def _composed(estimator, *extra):
             overrides=[
                 "log=placeholder",
                 f"estimator={estimator}",
-                "coefficients=analytic",
                 "sensors.vt_uses_true_state=false",
                 "score_from_s=0",
                 *extra,

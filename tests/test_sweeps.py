@@ -18,7 +18,7 @@ from rotorwind.experiments.claims import amax_table, refresh_table
 
 # n_jobs=1: each job runs its cases in its own process (the launcher's jobs are the parallel
 # level here); evaluate's default of 2 would start two more torch-importing workers per job.
-SHORT = ["duration_s=2.0", "coefficients=analytic", "n_jobs=1"]
+SHORT = ["duration_s=2.0", "n_jobs=1"]
 IN_PROCESS = ["hydra/launcher=basic"]  # the jobs one after the other in the command's process
 
 
