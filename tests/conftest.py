@@ -13,6 +13,7 @@ handed out before the single tests, whatever this order.
 
 from __future__ import annotations
 
+import subprocess
 import sys
 
 import pytest
@@ -37,15 +38,19 @@ def pytest_configure(config):
     (tasks.common.setup_torch): the ops are tiny, and two workers of two threads each on the
     2-core machine spin against each other (three test files: 96-105 -> 66-89 CPU-s, wall
     92-109 -> 68-69 s).  The xdist controller runs no test and does not import torch; it
-    compiles the numba kernels once before the workers start (`vt_kernel`, `ekf_kernel`,
-    `kalman_kernel`: each `warm_up`, no torch; ~3 s when numba's on-disk cache holds them),
-    so that the workers and the scripts they start load them instead of each compiling them
-    (~80 s a process on a clean clone)."""
+    compiles the numba kernels once before the workers start (each module's `warm_up`, no
+    torch; ~3 s when numba's on-disk cache holds them), so that the workers and the scripts
+    they start load them instead of each compiling them (~80 s of compiling on a clean
+    clone: the VT's here, the EKF's and the Kalman recursions' in a second process beside
+    it, on the other core)."""
     if not hasattr(config, "workerinput"):
-        from rotorwind.estimation import ekf_kernel, kalman_kernel, vt_kernel
+        from rotorwind.estimation import vt_kernel
 
-        for kernel in (vt_kernel, ekf_kernel, kalman_kernel):
-            kernel.warm_up()
+        code = "from rotorwind.estimation import ekf_kernel as e, kalman_kernel as k\n"
+        helper = subprocess.Popen([sys.executable, "-c", code + "e.warm_up(); k.warm_up()"])
+        vt_kernel.warm_up()
+        if helper.wait():
+            raise RuntimeError("the numba warm-up of ekf_kernel and kalman_kernel failed")
     if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
         return
     import torch

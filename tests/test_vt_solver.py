@@ -14,14 +14,16 @@ from flight_fixtures import conf_yaml, short_flight
 from rotorwind.estimation.base import stack_logs
 from rotorwind.estimation.nn_model import network_model
 from rotorwind.estimation.vt import VariationalEstimator, VTConfig, _recursion_one
-from rotorwind.surrogate.coefficient_set import AnalyticCoefficientSet
+from rotorwind.surrogate.export import load_coefficient_set
 from rotorwind.vehicle.params import default_vehicle
 
 
 @pytest.fixture(scope="module")
 def model():
     params = default_vehicle()
-    return network_model(params, AnalyticCoefficientSet(params))
+    # the shipped networks: both solvers through the compiled model (the analytic set's torch
+    # sequential reference took 15 s; test_estimation.py keeps the torch path's solvers)
+    return network_model(params, load_coefficient_set(None, params))
 
 
 @pytest.fixture(scope="module")
