@@ -132,9 +132,10 @@ def test_tuning_loglik_equals_the_sequential_filters(model):
     theta = np.array([THETA[model]] * 3) * [[1.0], [3.0], [0.3]]
     d = discretise(model, theta, 0.1, 30.0)
     ll = innovation_loglik_sequential(d, pm)
-    # compiled against numpy: the same recursion to round-off
+    # compiled (candidates innermost, Cholesky) against numpy and against the compiled filter
+    # that stores the states (one candidate at a time, LU): the same recursion to round-off
     np.testing.assert_allclose(ll, kalman_filter_sequential(d, pm).loglik, rtol=1e-12)
-    assert np.array_equal(ll, kalman_filter(d, pm).loglik)  # with or without the states
+    np.testing.assert_allclose(ll, kalman_filter(d, pm).loglik, rtol=1e-13)
 
 
 def test_warm_up_compiles_the_types_the_callers_pass():
@@ -143,7 +144,7 @@ def test_warm_up_compiles_the_types_the_callers_pass():
     from rotorwind.estimation import kalman_kernel
 
     assert kalman_kernel.warm_up()
-    names = ("constant_filter", "rts", "varying_filter")
+    names = ("constant_filter", "candidates_loglik", "rts", "varying_filter")
     before = {f: len(getattr(kalman_kernel, f).signatures) for f in names}
     rng = np.random.default_rng(1)
     pm = _pm(rng.standard_normal((50, 3)), 0.01)

@@ -180,6 +180,111 @@ def constant_filter(F, Q, C, P0, m, R, ok, store, xf, Pf, xp, Pp, e, S, ll):
                 e[k, c], S[k, c] = ek, Sk
 
 
+@_jit_fast
+def candidates_loglik(F, Q, C, P0, m, R, ok, ll):
+    """The innovation log-likelihood ll (K,) of `constant_filter` alone, for many candidates
+    (the tuning's): the same recursion with the candidates innermost, so that every product
+    vectorises across them (47 candidates of 8 states: one step of one candidate in ~0.3
+    instead of ~4 us); S by its Cholesky factor (S = C P C^T + R is positive definite)."""
+    K, n = F.shape[0], F.shape[1]
+    M, d = m.shape
+    Ft, Qt, P = np.empty((n, n, K)), np.empty((n, n, K)), np.empty((n, n, K))
+    Ct = np.empty((d, n, K))
+    for c in range(K):
+        for i in range(n):
+            for j in range(n):
+                Ft[i, j, c], Qt[i, j, c], P[i, j, c] = F[c, i, j], Q[c, i, j], P0[c, i, j]
+        for a in range(d):
+            for j in range(n):
+                Ct[a, j, c] = C[c, a, j]
+    x, xt, T = np.zeros((n, K)), np.empty((n, K)), np.empty((n, n, K))
+    HP, S, L = np.empty((d, n, K)), np.empty((d, d, K)), np.zeros((d, d, K))
+    Y, acc = np.empty((d, n + 1, K)), np.empty(K)
+    ll[:] = 0.0
+    for k in range(M):
+        if k:  # x <- F x, P <- F P F^T + Q
+            xt[:] = 0.0
+            T[:] = 0.0
+            for i in range(n):
+                for j in range(n):
+                    for c in range(K):
+                        xt[i, c] += Ft[i, j, c] * x[j, c]
+                    for q in range(n):
+                        for c in range(K):
+                            T[i, q, c] += Ft[i, j, c] * P[j, q, c]
+            x[:] = xt
+            P[:] = Qt
+            for i in range(n):
+                for j in range(n):
+                    for q in range(n):
+                        for c in range(K):
+                            P[i, j, c] += T[i, q, c] * Ft[j, q, c]
+        if not ok[k]:
+            continue
+        HP[:] = 0.0  # H P, S = H P H^T + R, e = m - H x
+        for a in range(d):
+            for q in range(n):
+                for j in range(n):
+                    for c in range(K):
+                        HP[a, j, c] += Ct[a, q, c] * P[q, j, c]
+            for b in range(d):
+                for c in range(K):
+                    S[a, b, c] = R[k, a, b]
+                for q in range(n):
+                    for c in range(K):
+                        S[a, b, c] += HP[a, q, c] * Ct[b, q, c]
+            for c in range(K):
+                Y[a, n, c] = m[k, a]
+            for q in range(n):
+                for c in range(K):
+                    Y[a, n, c] -= Ct[a, q, c] * x[q, c]
+            for j in range(n):
+                for c in range(K):
+                    Y[a, j, c] = HP[a, j, c]
+        for j in range(d):  # Cholesky S = L L^T
+            for i in range(j, d):
+                for c in range(K):
+                    acc[c] = S[i, j, c]
+                for q in range(j):
+                    for c in range(K):
+                        acc[c] -= L[i, q, c] * L[j, q, c]
+                for c in range(K):
+                    L[i, j, c] = math.sqrt(acc[c]) if i == j else acc[c] / L[j, j, c]
+        for c in range(K):
+            acc[c] = 0.0  # e^T S^-1 e + log det S
+        for a in range(d):  # forward: Z = L^-1 [H P | e]; e^T S^-1 e = |L^-1 e|^2
+            for q in range(a):
+                for j in range(n + 1):
+                    for c in range(K):
+                        Y[a, j, c] -= L[a, q, c] * Y[q, j, c]
+            for j in range(n + 1):
+                for c in range(K):
+                    Y[a, j, c] /= L[a, a, c]
+            for c in range(K):
+                acc[c] += Y[a, n, c] * Y[a, n, c] + 2.0 * math.log(L[a, a, c])
+        for c in range(K):
+            ll[c] -= 0.5 * (acc[c] + d * LOG_2PI)
+        for a in range(d - 1, -1, -1):  # back: Y = L^-T Z = S^-1 [H P | e]
+            for q in range(a + 1, d):
+                for j in range(n + 1):
+                    for c in range(K):
+                        Y[a, j, c] -= L[q, a, c] * Y[q, j, c]
+            for j in range(n + 1):
+                for c in range(K):
+                    Y[a, j, c] /= L[a, a, c]
+        for a in range(d):  # x += (H P)^T S^-1 e, P -= (H P)^T S^-1 H P
+            for i in range(n):
+                for c in range(K):
+                    x[i, c] += HP[a, i, c] * Y[a, n, c]
+                for j in range(n):
+                    for c in range(K):
+                        P[i, j, c] -= HP[a, i, c] * Y[a, j, c]
+        for i in range(n):  # symmetric against round-off
+            for j in range(i):
+                for c in range(K):
+                    P[i, j, c] = P[j, i, c] = 0.5 * (P[i, j, c] + P[j, i, c])
+
+
 @_jit
 def rts(F, vary, xf, Pf, xp, Pp, xs, Ps):
     """Rauch-Tung-Striebel smoother of K candidates from the filter's (M, K, n[, n]) states:
@@ -253,6 +358,7 @@ def warm_up() -> bool:
     for store in (True, False):
         out = (*(a.copy() for a in st), z((M, K, d)), z((M, K, d, d)), z(K))
         constant_filter(I_n, I_n, I_n.copy(), I_n.copy(), z((M, d)), I_d, ok, store, *out)
+    candidates_loglik(I_n, I_n, I_n.copy(), I_n.copy(), z((M, d)), I_d, ok, z(K))
     rts(I_n[None].copy(), False, *st, *(a.copy() for a in st[:2]))
     tv = (
         np.tile(np.eye(n), (M, 1, 1)),

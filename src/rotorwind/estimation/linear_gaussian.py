@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .kalman_kernel import constant_filter, rts, varying_filter
+from .kalman_kernel import candidates_loglik, constant_filter, rts, varying_filter
 from .wind_process import Discrete
 
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -127,8 +127,12 @@ def kalman_filter_sequential(model: Discrete, pm: PseudoMeasurements) -> FilterR
 
 def innovation_loglik_sequential(model: Discrete, pm: PseudoMeasurements) -> np.ndarray:
     """The innovation log-likelihood (K,) of `kalman_filter_sequential` alone (the tuning's
-    objective): the same recursion, compiled, storing no states."""
-    return _constant_filter(model, pm, False)[-1]
+    objective): the same recursion, compiled with the candidates innermost, storing no
+    states (`kalman_kernel.candidates_loglik`)."""
+    F, Q, C, P0 = (_c(a) for a in (model.F, model.Q, model.C, model.P0))
+    ll = np.zeros(F.shape[0])
+    candidates_loglik(F, Q, C, P0, _c(pm.m), _c(pm.R), _c(pm.ok, np.bool_), ll)
+    return ll
 
 
 def _c(a, dtype=np.float64):
