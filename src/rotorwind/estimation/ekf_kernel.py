@@ -65,7 +65,9 @@ E_MS, E_IX, E_IY, E_IZ = range(4)
 def _net_values(A, Bv, w0, b0, w1, w1t, b1, w2, col, c, H1, H2, out):
     """Folded two-hidden-layer tanh networks (`vt_kernel._net_batch`'s arrays, six columns)
     at M samples of inputs A, Bv (M,): out (M, 6) their values.  Layer by layer over all
-    samples, layer 2 as one BLAS product per network; H1, H2 (L, M, H) scratch."""
+    samples, layer 2 as one BLAS product per network; H1, H2 (L, M, H) scratch.  The hidden
+    layers repeat `_net_batch`'s lines: one compiled helper for both made either kernel
+    1.3-1.6x slower (4.0-4.8 against 6.3-6.6 us a point, interleaved runs)."""
     L, H = w1.shape[0], w1.shape[1]
     M = A.shape[0]
     R = out.shape[1]
