@@ -9,6 +9,8 @@ forks) does it once; each run is a fork of the server that runs the script file 
 `__main__` with its own argv, working directory, environment and output, as
 `python scripts/<name>.py ...` would, and exits with the script's status (its atexit
 handlers run).  Where there is no fork (not POSIX) the run is a fresh interpreter.
+As with any multiprocessing start method but fork, the calling program's main module must be
+safe to import (its work under `if __name__ == "__main__":`): the server imports it.
 """
 
 from __future__ import annotations
