@@ -2,9 +2,10 @@
 f_NN(x, u, w) (values) for the window sweeps' batched model calls, and the sweeps' linearised
 recursion (`affine_sweep`).
 
-The EKF's window sweeps evaluate f_NN at every RK4 stage point of a 1000-sample window, ~34
-times a flight: through the torch model (`VehicleModel.rhs` with `NetworkLoads`, forces and
-moments) that was ~10 us a point and two thirds of the filter's time.  This module is the
+The EKF's window sweeps evaluate f_NN at every RK4 stage point of their window (250 samples,
+~105 sweeps on a 50 s flight): through the torch model (`VehicleModel.rhs` with
+`NetworkLoads`, forces and moments) that was ~10 us a point and two thirds of the filter's
+time (with the window of 1000 samples then).  This module is the
 same function in compiled loops, values only (the sweeps need no derivative of it): the
 per-sample physics sample by sample around the two network groups (all six coefficients
 each), which run layer by layer over the batch (`vt_kernel`'s tanh and layer layout), then
@@ -24,7 +25,6 @@ from .vt_kernel import (
     AREA,
     DIAM,
     EPS,
-    EVAL_CHUNK,
     FLOOR,
     FS,
     ITER,
@@ -42,6 +42,7 @@ from .vt_kernel import (
     _jit,
     _jit_fast,
     _newton_step,
+    chunks,
     dummy_tables,
     kernel_for,
     model_tables,
@@ -53,9 +54,11 @@ RK4_NODES = (0.5, 0.5, 1.0)  # stage k+1 starts at s_n + a_k dt slope_k
 ROWS = (0, 1, 2, 3, 4, 5)  # the six coefficients: forces and moments
 # a sample's values in Q (M, NQ): airspeed, alpha, cos/sin beta_h, gamma, (u_r, v_r, w_r),
 # R_ib (9, row-major), the schedule's a (6) then b (6, turned) and later the rotor
-# coefficients in a's place, V_f, the shroud's k
-Q_V, Q_AL, Q_CB, Q_SB, Q_GA, Q_REL, Q_R, Q_A, Q_B, Q_VF, Q_K = 0, 1, 2, 3, 4, 5, 8, 17, 23, 29, 30
-NQ = 31
+# coefficients in a's place, V_f, the shroud's k, (cos, sin) of phi and theta
+Q_V, Q_AL, Q_CB, Q_SB, Q_GA, Q_REL, Q_R, Q_A, Q_B, Q_VF, Q_K, Q_TRIG = (
+    0, 1, 2, 3, 4, 5, 8, 17, 23, 29, 30, 31,
+)  # fmt: skip
+NQ = 35
 # ext: the scalars the moments and the 6-DOF equations add to vt_kernel's: the rotor's moment
 # scale and the principal inertias
 E_MS, E_IX, E_IY, E_IZ = range(4)
@@ -148,6 +151,7 @@ def _front(x, u, w, prm, knots, inner, C3, Wt, xs, f, q):
     cf, sf = math.cos(x[3]), math.sin(x[3])
     ct, st = math.cos(x[4]), math.sin(x[4])
     cp, sp = math.cos(x[5]), math.sin(x[5])
+    q[Q_TRIG], q[Q_TRIG + 1], q[Q_TRIG + 2], q[Q_TRIG + 3] = cf, sf, ct, st  # for `_back`
     R = q[Q_R : Q_R + 9]
     R[0], R[1], R[2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
     R[3], R[4], R[5] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
@@ -238,8 +242,7 @@ def _back(x, prm, ext, srate, q, nn, out):
     Mm = ms * ab[4] + qsd * nn[4]
     Nm = ms * ab[5] + qsd * nn[5]
     u, v, w, p, qq, r = x[0], x[1], x[2], x[6], x[7], x[8]
-    cf, sf = math.cos(x[3]), math.sin(x[3])
-    ct, st = math.cos(x[4]), math.sin(x[4])
+    cf, sf, ct, st = q[Q_TRIG], q[Q_TRIG + 1], q[Q_TRIG + 2], q[Q_TRIG + 3]
     Ix, Iy, Iz = ext[E_IX], ext[E_IY], ext[E_IZ]
     tt = st / ct
     R = q[Q_R : Q_R + 9]
@@ -357,7 +360,7 @@ class RhsKernel:
     def rhs(self, x, u, w):
         """(x_dot (..., 12), out-of-box masks (..., 3) of (alpha, k, gamma)) at states x
         (..., 12), controls u (..., 4) and NED winds w (..., 3) of one leading shape (numpy),
-        in chunks of `vt_kernel.EVAL_CHUNK` samples."""
+        in chunks of `vt_kernel.EVAL_CHUNK` samples (`vt_kernel.chunks`)."""
         shape = np.shape(x)[:-1]
         x, u, w = (np.ascontiguousarray(a, dtype=float) for a in (x, u, w))
         if x.shape[-1:] != (12,) or u.shape != (*shape, 4) or w.shape != (*shape, 3):
@@ -368,11 +371,7 @@ class RhsKernel:
         x, u, w = x.reshape(-1, 12), u.reshape(-1, 4), w.reshape(-1, 3)
         M = len(x)
         out, flags = np.empty((M, 12)), np.empty(M, dtype=np.int64)
-        C = max(1, min(M, EVAL_CHUNK))
-        work = self.work(C)
-        for i in range(0, M, C):
-            j = min(M, i + C)
-            wk = work if j - i == C else self.work(j - i)
+        for i, j, wk in chunks(M, self.work):
             _rhs(x[i:j], u[i:j], w[i:j], self.tables, self.ext, wk, out[i:j], flags[i:j])
         masks = (flags[:, None] >> np.arange(3)) & 1
         return out.reshape(*shape, 12), masks.astype(bool).reshape(*shape, 3)

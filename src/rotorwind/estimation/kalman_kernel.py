@@ -94,24 +94,25 @@ def _mv(A, x, out):
 
 
 @_jit
-def _predict(F, Q, x, P, tmp, xt):
+def _predict(F, Q, x, P, tmp, tmpT, xt):
     """(x, P) <- (F x, F P F^T + Q) in place, F P F^T as F (F P)^T (P symmetric) so that
-    both products skip F's zeros; tmp (n, n), xt (n,) scratch."""
+    both products skip F's zeros; tmp, tmpT (n, n), xt (n,) scratch."""
     _mv(F, x, xt)
     x[:] = xt
     _mm(F, P, tmp, False)
-    _mm(F, tmp.T.copy(), P, False)
+    tmpT[:] = tmp.T
+    _mm(F, tmpT, P, False)
     P += Q
 
 
 @_jit
 def _update(x, P, H, R, y, e, S, work):
     """The measurement update of (x, P) by y = H s + v, v ~ N(0, R), in place: e, S the
-    innovation and its covariance (written); work = (P H^T (n, d), S's factors (d, d),
-    S^-1 [H P | e] (d, n + 1)).  Returns the step's log-likelihood term."""
-    PHt, A, X = work
+    innovation and its covariance (written); work = (P H^T (n, d), H P (d, n), S's factors
+    (d, d), S^-1 [H P | e] (d, n + 1)).  Returns the step's log-likelihood term."""
+    PHt, HP, A, X = work
     n, d = x.shape[0], y.shape[0]
-    _innovation(x, P, H, R, y, e, S, PHt)
+    _innovation(x, P, H, R, y, e, S, PHt, HP)
     A[:] = S
     for i in range(d):
         for j in range(n):
@@ -138,9 +139,9 @@ def _update(x, P, H, R, y, e, S, work):
 
 
 @_jit
-def _innovation(x, P, H, R, y, e, S, PHt):
-    """e = y - H x, S = H P H^T + R (PHt = P H^T = (H P)^T written, P symmetric)."""
-    HP = np.empty((H.shape[0], P.shape[0]))
+def _innovation(x, P, H, R, y, e, S, PHt, HP):
+    """e = y - H x, S = H P H^T + R (HP = H P and PHt = P H^T = (H P)^T written, P
+    symmetric)."""
     _mm(H, P, HP, False)
     PHt[:] = HP.T
     _mm(H, PHt, S, False)
@@ -151,33 +152,41 @@ def _innovation(x, P, H, R, y, e, S, PHt):
 
 
 @_jit
-def constant_filter(F, Q, C, P0, m, R, ok, store, xf, Pf, xp, Pp, e, S, ll):
+def _work(n, d):
+    """Scratch of the updates: P H^T, H P, S's factors, S^-1 [H P | e]."""
+    return np.zeros((n, d)), np.zeros((d, n)), np.zeros((d, d)), np.zeros((d, n + 1))
+
+
+@_jit
+def constant_filter(F, Q, C, P0, m, R, ok, xf, Pf, xp, Pp, e, S, ll):
     """Kalman filter of K candidate models s_k+1 = F s_k + w (Q), m_k = C s_k + v (R_k),
     s_0 ~ N(0, P0): F, Q, P0 (K, n, n), C (K, d, n); m (M, d), R (M, d, d), ok (M,) bool.
-    Writes ll (K,) and, with `store`, the filtered and predicted states and covariances
-    (M, K, n[, n]), the innovations e (M, K, d) and their covariances S (M, K, d, d)
+    Writes ll (K,), the filtered and predicted states and covariances (M, K, n[, n]), the
+    innovations e (M, K, d) and their covariances S (M, K, d, d)
     (`linear_gaussian.FilterResult`)."""
     K, n = F.shape[0], F.shape[1]
     M, d = m.shape
-    ek, Sk = np.zeros(d), np.zeros((d, d))
-    x, P, tmp, xt = np.zeros(n), np.zeros((n, n)), np.zeros((n, n)), np.zeros(n)
-    work = (np.zeros((n, d)), np.zeros((d, d)), np.zeros((d, n + 1)))
+    x, P, tmp, tmpT, xt = (
+        np.zeros(n),
+        np.zeros((n, n)),
+        np.zeros((n, n)),
+        np.zeros((n, n)),
+        np.zeros(n),
+    )
+    work = _work(n, d)
     for c in range(K):
         x[:] = 0.0
         P[:] = P0[c]
         ll[c] = 0.0
         for k in range(M):
             if k:
-                _predict(F[c], Q[c], x, P, tmp, xt)
-            if store:
-                xp[k, c], Pp[k, c] = x, P
+                _predict(F[c], Q[c], x, P, tmp, tmpT, xt)
+            xp[k, c], Pp[k, c] = x, P
             if ok[k]:
-                ll[c] += _update(x, P, C[c], R[k], m[k], ek, Sk, work)
+                ll[c] += _update(x, P, C[c], R[k], m[k], e[k, c], S[k, c], work)
             else:
-                _innovation(x, P, C[c], R[k], m[k], ek, Sk, work[0])
-            if store:
-                xf[k, c], Pf[k, c] = x, P
-                e[k, c], S[k, c] = ek, Sk
+                _innovation(x, P, C[c], R[k], m[k], e[k, c], S[k, c], work[0], work[1])
+            xf[k, c], Pf[k, c] = x, P
 
 
 @_jit_fast
@@ -326,16 +335,16 @@ def varying_filter(F, b, Q, H, R, y, m0, P0, ok, xf, Pf, xp, Pp):
     writes (N, n[, n]) filtered and predicted states; returns the innovation log-likelihood."""
     N, n = b.shape
     d = y.shape[1]
-    x, P, tmp, xt = m0.copy(), P0.copy(), np.zeros((n, n)), np.zeros(n)
+    x, P, tmp, tmpT, xt = m0.copy(), P0.copy(), np.zeros((n, n)), np.zeros((n, n)), np.zeros(n)
     ek, Sk = np.zeros(d), np.zeros((d, d))
-    work = (np.zeros((n, d)), np.zeros((d, d)), np.zeros((d, n + 1)))
+    work = _work(n, d)
     ll = 0.0
     for k in range(N):
         xp[k], Pp[k] = x, P
         if ok[k]:
             ll += _update(x, P, H[k], R[k], y[k], ek, Sk, work)
         xf[k], Pf[k] = x, P
-        _predict(F[k], Q[k], x, P, tmp, xt)
+        _predict(F[k], Q[k], x, P, tmp, tmpT, xt)
         x += b[k]
     return ll
 
@@ -355,9 +364,8 @@ def warm_up() -> bool:
         z((M, K, n)),
         np.tile(np.eye(n), (M, K, 1, 1)),
     ]
-    for store in (True, False):
-        out = (*(a.copy() for a in st), z((M, K, d)), z((M, K, d, d)), z(K))
-        constant_filter(I_n, I_n, I_n.copy(), I_n.copy(), z((M, d)), I_d, ok, store, *out)
+    out = (*(a.copy() for a in st), z((M, K, d)), z((M, K, d, d)), z(K))
+    constant_filter(I_n, I_n, I_n.copy(), I_n.copy(), z((M, d)), I_d, ok, *out)
     candidates_loglik(I_n, I_n, I_n.copy(), I_n.copy(), z((M, d)), I_d, ok, z(K))
     rts(I_n[None].copy(), False, *st, *(a.copy() for a in st[:2]))
     tv = (

@@ -139,23 +139,18 @@ def _c(a, dtype=np.float64):
     return np.ascontiguousarray(a, dtype=dtype)
 
 
-def _constant_filter(model: Discrete, pm: PseudoMeasurements, store: bool):
+def kalman_filter(model: Discrete, pm: PseudoMeasurements) -> FilterResult:
+    """The Kalman filter of `kalman_filter_sequential`, compiled (`kalman_kernel`)."""
     F, Q, C = (_c(a) for a in (model.F, model.Q, model.C))
     K, n = F.shape[0], F.shape[-1]
     M, d = pm.m.shape
-    shape = (M, K) if store else (0, K)
     out = (
-        np.zeros((*shape, n)), np.zeros((*shape, n, n)), np.zeros((*shape, n)),
-        np.zeros((*shape, n, n)), np.zeros((*shape, d)), np.zeros((*shape, d, d)), np.zeros(K),
+        np.zeros((M, K, n)), np.zeros((M, K, n, n)), np.zeros((M, K, n)),
+        np.zeros((M, K, n, n)), np.zeros((M, K, d)), np.zeros((M, K, d, d)), np.zeros(K),
     )  # fmt: skip
     R, ok = _c(pm.R), _c(pm.ok, np.bool_)
-    constant_filter(F, Q, C, _c(model.P0), _c(pm.m), R, ok, store, *out)
-    return out
-
-
-def kalman_filter(model: Discrete, pm: PseudoMeasurements) -> FilterResult:
-    """The Kalman filter of `kalman_filter_sequential`, compiled (`kalman_kernel`)."""
-    return FilterResult(*_constant_filter(model, pm, True))
+    constant_filter(F, Q, C, _c(model.P0), _c(pm.m), R, ok, *out)
+    return FilterResult(*out)
 
 
 def innovation_loglik(e, S, ok) -> np.ndarray:

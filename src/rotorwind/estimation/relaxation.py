@@ -96,7 +96,7 @@ class WindowRelaxation:
         self.ok = b.valid.numpy()[:, pad].astype(np.float64)
         self.bi = np.arange(B)[:, None]
         self.tap = _EnvelopeTap(flt.model)
-        self.kernel = flt.rhs_kernel() if hasattr(flt, "rhs_kernel") else None
+        self.kernel = flt.rhs_kernel()  # the compiled f_NN, or None (torch)
         self.front = np.zeros(B, dtype=int)
         self.stall = np.zeros(B, dtype=int)  # sweeps since the flight's last commit
         self.burst = np.ones(B, dtype=int)  # sequential steps the next stall will take

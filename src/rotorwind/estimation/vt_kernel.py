@@ -693,6 +693,16 @@ def kernel_for(cls, model, attr: str, outputs: tuple):
     return getattr(loads, attr) or None
 
 
+def chunks(M: int, work):
+    """(start, stop, scratch) over M samples in chunks of `EVAL_CHUNK`; work(n): the scratch
+    of an n-sample chunk (built once for the full chunks)."""
+    C = max(1, min(M, EVAL_CHUNK))
+    full = work(C)
+    for i in range(0, M, C):
+        j = min(M, i + C)
+        yield i, j, full if j - i == C else work(j - i)
+
+
 class NetworkKernel:
     """The compiled force path of one network vehicle model (see module doc): its folded
     networks, schedule plan and scalars as arrays."""
@@ -731,7 +741,7 @@ class NetworkKernel:
                 f"x, u, w: expected (M, 12), (M, 4), (M, 3), got {x.shape}, {u.shape}, {w.shape}"
             )
         res, counts = np.empty((len(x), 12)), np.zeros(3, dtype=np.int64)
-        for i, j, work in self._chunks(len(x)):
+        for i, j, work in chunks(len(x), self.work):
             _eval(x[i:j], u[i:j], w[i:j], self.tables, work, res[i:j], counts)
         return res[:, :3], res[:, 3:].reshape(-1, 3, 3), counts
 
@@ -741,17 +751,9 @@ class NetworkKernel:
         if x.ndim != 2 or x.shape[1] != 12 or u.shape != (len(x), 4):
             raise ValueError(f"x, u: expected (N, 12), (N, 4), got {x.shape}, {u.shape}")
         P, counts = np.empty((len(x), 3, 3)), np.zeros(3, dtype=np.int64)
-        for i, j, work in self._chunks(len(x)):
+        for i, j, work in chunks(len(x), self.work):
             _preconditioner(x[i:j], u[i:j], float(r_inv), self.tables, work, P[i:j], counts)
         return P, counts
-
-    def _chunks(self, M: int):
-        """(start, stop, scratch) over M samples in chunks of `EVAL_CHUNK`."""
-        C = max(1, min(M, EVAL_CHUNK))
-        work = self.work(C)
-        for i in range(0, M, C):
-            j = min(M, i + C)
-            yield i, j, work if j - i == C else self.work(j - i)
 
     def sequential(self, x, u, z, valid, P_shared, gauss_newton: bool, coef):
         """The VT's sequential recursion over B flights of N samples (`_vt_sequential`): x, u,
