@@ -108,6 +108,29 @@ def test_affine_sweep_is_the_rk4_step_of_the_error_system():
     assert np.abs(d).max() > 1e-3  # the residuals moved it
 
 
+def test_stage_slopes_and_residuals_equal_numpy():
+    """`stage_slopes` and `rk4_residuals` against the numpy expressions they replace."""
+    rng = np.random.default_rng(8)
+    B, W = 2, 9
+    f = rng.normal(size=(B, W, 4, 12))
+    K = rng.normal(size=(B, W, 15, 12))
+    zs, S = rng.normal(size=(B, W, 4, 12)), rng.normal(size=(B, W, 4, 15))
+    oks = (rng.random((B, W, 4)) > 0.3).astype(float)
+    D = np.empty((B, W, 4, 15))
+    ekf_kernel.stage_slopes(f, K, zs, S, oks, 0.1, D)
+    ref = np.einsum("bnij,bnsj->bnsi", K, (zs - S[..., :12]) * oks[..., None])
+    ref[..., :12] += f
+    ref[..., 12:] -= 0.1 * S[..., 12:]
+    assert np.allclose(D, ref, rtol=1e-13, atol=1e-13)
+    G, T, dt = rng.normal(size=(B, W + 1, 15)), rng.normal(size=(B, W, 3, 15)), 0.01
+    rho = np.empty((B, W, 4, 15))
+    ekf_kernel.rk4_residuals(G, T, D, dt, rho)
+    for k, a in enumerate(ekf_kernel.RK4_NODES):
+        assert np.allclose(rho[:, :, k], G[:, :-1] + a * dt * D[:, :, k] - T[:, :, k], atol=1e-14)
+    incr = D[:, :, 0] + 2 * D[:, :, 1] + 2 * D[:, :, 2] + D[:, :, 3]
+    assert np.allclose(rho[:, :, 3], G[:, :-1] + dt / 6 * incr - G[:, 1:], atol=1e-14)
+
+
 @pytest.fixture(scope="module")
 def flights():
     """Two noisy 1.2 s flights in turbulence, one with a 0.3 s dropout."""

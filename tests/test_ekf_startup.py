@@ -70,6 +70,29 @@ def test_startup_gains_follow_the_riccati_differential_equation():
     assert np.abs(sds[-1] / sd_inf - 1).max() >= 0.05  # and not before
 
 
+def test_closed_form_matches_the_integrated_equation_and_falls_back_to_it(monkeypatch):
+    """The closed form (`_ClosedForm`) against LSODA on the same problem: the same switches
+    and end, gains within LSODA's tolerance; where the closed form fails, the schedule comes
+    from LSODA instead (measured 1.7e-9 / 2.2e-9 relative on the gains, seeds 0 and 2)."""
+    from rotorwind.estimation import ekf_startup
+
+    Aa, Q, C, R = _toy_system(2)
+    _, P_inf = kalman_bucy_gain(Aa, C, Q, R)
+    P0 = np.diag(np.r_[np.full(12, 0.01**2), np.full(3, SIGMA_W0**2)])
+    args = (Aa[None], Q[None], P_inf[None], P0[None], C, R, 0.01, 3000, 0.05)
+    (closed,) = startup_schedule(*args)
+
+    def fail(self, m):
+        raise np.linalg.LinAlgError("singular")
+
+    monkeypatch.setattr(ekf_startup._ClosedForm, "next", fail)
+    (integrated,) = startup_schedule(*args)
+    assert closed.nodes == integrated.nodes and closed.end == integrated.end
+    for (K, P), (K_i, P_i) in zip(closed.gains, integrated.gains, strict=True):
+        assert np.abs(P - P_i).max() <= 1e-7 * np.abs(P_i).max()
+        assert np.abs(K - K_i).max() <= 1e-7 * np.abs(K_i).max()
+
+
 def test_startup_longer_than_the_flight_never_ends():
     Aa, Q, C, R = _toy_system(1)
     _, P_inf = kalman_bucy_gain(Aa, C, Q, R)

@@ -332,6 +332,47 @@ def affine_sweep(Mcl, KC, seg, oks, rho, dt, d, dst):
                 d[b, n + 1, i] = dn[i] + dt / 6 * incr + rho[b, n, 3, i]
 
 
+@_jit
+def stage_slopes(f, K, zs, S, oks, decay, D):
+    """Eq. (35) at the window's stage points from f_NN's values f (B, W, 4, 12): D (B, W, 4,
+    15) = [f; 0] + K (z - x) ok - [0; decay w], K (B, W, 15, 12) each step's gain, zs (B, W, 4,
+    12), S (B, W, 4, 15), oks (B, W, 4).  (numpy's einsum for the K products was ~8 % of the
+    filter's time.)"""
+    B, W = oks.shape[0], oks.shape[1]
+    e = np.empty(12)
+    for b in range(B):
+        for n in range(W):
+            Kn = K[b, n]
+            for k in range(4):
+                ok, s, out = oks[b, n, k], S[b, n, k], D[b, n, k]
+                for j in range(12):
+                    e[j] = (zs[b, n, k, j] - s[j]) * ok
+                for i in range(15):
+                    acc = 0.0
+                    for j in range(12):
+                        acc += Kn[i, j] * e[j]
+                    out[i] = acc + (f[b, n, k, i] if i < 12 else -decay * s[i])
+
+
+@_jit
+def rk4_residuals(G, T, D, dt, rho):
+    """rho (B, W, 4, 15): how far the window's stored points are from RK4 with the slopes D at
+    them (`relaxation.WindowRelaxation._residuals`): stages 2-4 against G_n + a_k dt D_k, the
+    next node against G_n + dt / 6 (D_1 + 2 D_2 + 2 D_3 + D_4).  G (B, W + 1, 15) the nodes,
+    T (B, W, 3, 15) the stage points 2-4."""
+    B, W = T.shape[0], T.shape[1]
+    for b in range(B):
+        for n in range(W):
+            g0, g1, d = G[b, n], G[b, n + 1], D[b, n]
+            for k in range(3):
+                a = RK4_NODES[k] * dt
+                for i in range(15):
+                    rho[b, n, k, i] = g0[i] + a * d[k, i] - T[b, n, k, i]
+            for i in range(15):
+                incr = d[0, i] + 2 * d[1, i] + 2 * d[2, i] + d[3, i]
+                rho[b, n, 3, i] = g0[i] + dt / 6 * incr - g1[i]
+
+
 class RhsKernel:
     """The compiled f_NN of one network vehicle model (see module doc)."""
 
@@ -402,4 +443,8 @@ def warm_up() -> bool:
     M = np.zeros((1, 15, 15))
     seg = np.zeros((1, 2), dtype=np.int64)
     solve_window(M, M, seg, np.ones((1, 2, 4)), np.zeros((1, 2, 4, 15)), 0.01)
+    S, D = np.zeros((1, 2, 4, 15)), np.empty((1, 2, 4, 15))
+    stage_slopes(np.zeros((1, 2, 4, 12)), np.zeros((1, 2, 15, 12)), S[..., :12].copy(), S,
+                 np.ones((1, 2, 4)), 0.0, D)  # fmt: skip
+    rk4_residuals(np.zeros((1, 3, 15)), np.zeros((1, 2, 3, 15)), D, 0.01, np.empty_like(D))
     return True

@@ -19,8 +19,9 @@ import numpy as np
 import torch
 
 from .base import Batch
-from .ekf_kernel import RK4_NODES
+from .ekf_kernel import RK4_NODES, rk4_residuals, stage_slopes
 from .ekf_model import stage_controls
+from .vt_kernel import numba
 
 
 class _EnvelopeTap:
@@ -177,6 +178,10 @@ class WindowRelaxation:
                 self.flt.model.rhs, St[..., :12], torch.from_numpy(us), St[..., 12:]
             )
             f = f.numpy()
+        if numba is not None:  # the same sums compiled (ekf_kernel.stage_slopes)
+            D = np.empty(S.shape)
+            stage_slopes(f, K, zs, S, oks, float(self.flt.wind_decay), D)
+            return D, masks
         D = np.einsum("bnij,bnsj->bnsi", K, (zs - S[..., :12]) * oks[..., None])
         D[..., :12] += f
         D[..., 12:] -= self.flt.wind_decay * S[..., 12:]
@@ -188,6 +193,9 @@ class WindowRelaxation:
         2 D3 + D4).  Zero at convergence."""
         G, T, dt = self.G, self.T, self.dt
         rho = np.empty((self.B, self.W, 4, 15))
+        if numba is not None:
+            rk4_residuals(G, T, D, float(dt), rho)
+            return rho
         for k, a in enumerate(RK4_NODES):
             rho[:, :, k] = G[:, :-1] + a * dt * D[:, :, k] - T[:, :, k]
         incr = D[:, :, 0] + 2 * D[:, :, 1] + 2 * D[:, :, 2] + D[:, :, 3]
