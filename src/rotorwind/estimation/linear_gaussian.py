@@ -40,7 +40,7 @@ class PseudoMeasurements:
 def pseudo_measurements(J, resid, Rn, w_bar, ok, block: int = 1) -> PseudoMeasurements:
     """From J (N,3,3), residual z - g (N,3), R_n (N,3,3), w_bar (N,3), ok (N,) (see module)."""
     N = len(resid)
-    Rinv = np.linalg.inv(Rn)
+    Rinv = _inv3(Rn)
     JtRi = np.swapaxes(J, -1, -2) @ Rinv
     y = resid + np.einsum("nij,nj->ni", J, w_bar)
     lam = JtRi @ J * ok[:, None, None]
@@ -52,11 +52,30 @@ def pseudo_measurements(J, resid, Rn, w_bar, ok, block: int = 1) -> PseudoMeasur
         eta = np.concatenate([eta, np.zeros((pad, 3))])
     lam = lam.reshape(M, block, 3, 3).sum(1)
     eta = eta.reshape(M, block, 3).sum(1)
-    good = np.linalg.cond(lam) < _MAX_COND
+    good = _cond_sym(lam) < _MAX_COND
     lam_safe = np.where(good[:, None, None], lam, np.eye(3))
-    R = np.linalg.inv(lam_safe)
+    R = _inv3(lam_safe)
     m = np.einsum("nij,nj->ni", R, eta)
     return PseudoMeasurements(m, R, good, block)
+
+
+def _inv3(A):
+    """Inverses of a stack of 3 x 3 matrices (N, 3, 3) by their adjugates (cross products of the
+    rows): np.linalg.inv's values to round-off, ~5x faster on 5000 matrices (LAPACK's call per
+    matrix is most of its time)."""
+    a0, a1, a2 = A[:, 0], A[:, 1], A[:, 2]
+    c0, c1, c2 = np.cross(a1, a2), np.cross(a2, a0), np.cross(a0, a1)
+    det = np.einsum("ni,ni->n", a0, c0)
+    return np.stack([c0, c1, c2], -1) / det[:, None, None]
+
+
+def _cond_sym(A):
+    """2-norm condition numbers of symmetric matrices (N, 3, 3): |eigenvalue| max / min
+    (np.linalg.cond's singular values are those |eigenvalues|; eigvalsh is ~2.5x faster than
+    its SVD).  inf or nan for a singular one."""
+    ev = np.abs(np.linalg.eigvalsh(A))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return ev.max(-1) / ev.min(-1)
 
 
 def _solve(a, b):
