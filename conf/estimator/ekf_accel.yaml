@@ -24,6 +24,7 @@ tuning:
   span_decades: 1.5       # initial half-width of each coordinate's grid [log10]; assumed
   shrink: 0.5             # span factor per pass; assumed
 linearisation_chunk_samples: 20000  # samples per batched torch linearisation call; assumed (memory only: ~0.1 GB per call)
+kernel: auto              # auto | torch: g, J_w, J_x of the linearisation. auto: the compiled (numba) network accelerometer model of estimation/vt_kernel.py, two forward-mode passes (duals on the relative velocity, then on the rates; the attitude's columns in closed form; estimation/accel_linearise.py) where it reproduces the torch model, else torch autograd. Speed only: J_x, J_w within 1e-12 relative of autograd (tests/test_accel_linearise.py); docs/profile.md
 linearisation_passes: 3   # passes, each linearised at the previous pass's causal estimate (the first at w = 0); measured on dev flights: max change 1.4 / 0.03 / 8e-5 m/s per pass
 tuned_passes: 1           # passes at whose linearisation the likelihood (re)chooses the wind model (1: once, at w = 0); measured on case-5-like dev flights: 2 moved the 2-sigma coverage by <= 0.05 and rmse by < 1 %, so not worth its second search
 initial_wind_sigma_mps: 3.0         # m/s, prior std of the initial (mean) wind; assumed (a few m/s: the cases' winds are 0-2 m/s)

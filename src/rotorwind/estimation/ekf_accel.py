@@ -7,7 +7,8 @@ enters through J_x = dg/dx), w the NED wind, whose process model is one of
 `wind_process.MODELS` (random walk, integrated random walk, Gauss-Markov, Dryden).
 
 The filter is an iterated linearised Kalman filter: g, J_w = dg/dw and J_x are evaluated for
-all samples in one batched torch call (autograd) at a linearisation trajectory w_bar, the
+all samples in one batched call (`accel_linearise`: the compiled network model, or torch
+autograd) at a linearisation trajectory w_bar, the
 linear problem is filtered (numpy, `linear_gaussian`), and the next pass is linearised at this
 pass's estimate.  Pass 1 uses w_bar = 0.  Each pass's estimate at sample n depends only on the
 measurements up to n and on the previous pass's estimate up to n, so the result stays causal.
@@ -31,6 +32,7 @@ from .. import config
 from ..errors import ConfigError, RotorwindError
 from ..gcpause import without_gc
 from . import ekf_model
+from .accel_linearise import linearise
 from .base import Batch, WindEstimate, envelope_counter, finish, hold_last
 from .likelihood_tuning import TuningConfig, tune
 from .linear_gaussian import kalman_filter, pseudo_measurements, rts_smoother, wind_moments
@@ -91,6 +93,7 @@ class AccelFilterConfig:
     prior: Prior = field(default_factory=Prior)
     airspeed_floor: float = 5.0  # m/s
     chunk: int = 20000  # samples per batched linearisation call (memory)
+    kernel: str = "auto"  # the linearisation: compiled (vt_kernel) where it can be | torch
     joint: JointConfig | None = None  # smoother only: the state-and-wind stage (smoother.py)
     model_error_std: tuple = (0.0, 0.0, 0.0)  # m/s, smoother only: added to the error bars
 
@@ -143,6 +146,7 @@ class AccelFilterConfig:
             ),
             airspeed_floor=config.positive(cfg, "airspeed_floor_mps", prefix),
             chunk=int(config.number(cfg, "linearisation_chunk_samples", prefix, lo=1)),
+            kernel=config.choice(cfg, "kernel", ("auto", "torch"), prefix, "auto"),
             joint=_joint(cfg, prefix),
             model_error_std=config.vector(cfg, "model_error_std_mps", 3, prefix, lo=0.0)
             if "model_error_std_mps" in cfg
@@ -153,25 +157,6 @@ class AccelFilterConfig:
 def _joint(cfg: dict, prefix: str) -> JointConfig | None:
     """The smoother's `joint` block (absent: no state-and-wind stage, as for ekf_accel)."""
     return JointConfig.from_config(cfg["joint"], prefix + "joint.") if "joint" in cfg else None
-
-
-def linearise(model, x, u, w, chunk: int = 20000):
-    """g (N,3), J_w = dg/dw (N,3,3), J_x = dg/dx (N,3,12) at (x, u, w) [numpy], in chunks:
-    three batched reverse passes each (a sample's output depends on its own inputs only)."""
-    out = []
-    for i in range(0, len(x), chunk):
-        sl = slice(i, i + chunk)
-        with torch.enable_grad():
-            xx = x[sl].detach().clone().requires_grad_(True)
-            ww = w[sl].detach().clone().requires_grad_(True)
-            g = model.specific_force(xx, u[sl], ww)
-            rows = [
-                torch.autograd.grad(g[:, k].sum(), [xx, ww], retain_graph=k < 2) for k in range(3)
-            ]
-        Jx = torch.stack([r[0] for r in rows], 1)
-        Jw = torch.stack([r[1] for r in rows], 1)
-        out.append((g.detach().numpy(), Jw.numpy(), Jx.numpy()))
-    return tuple(np.concatenate([o[k] for o in out]) for k in range(3))
 
 
 def airspeed(x: np.ndarray, w: np.ndarray, ok: np.ndarray, floor: float) -> float:
@@ -232,7 +217,7 @@ class AccelKalmanFilter:
         w_bar = np.zeros((N, 3))
         changes, table, chosen = [], None, None
         for p in range(cfg.passes):
-            lin = linearise(self.model, xt, ut, torch.as_tensor(w_bar), cfg.chunk)
+            lin = linearise(self.model, xt, ut, torch.as_tensor(w_bar), cfg.chunk, cfg.kernel)
             if p < cfg.tuned_passes:  # (re)choose at this pass's linearisation
                 V = airspeed(x, w_bar, ok, cfg.airspeed_floor)
                 chosen = self._choose(lin, z, w_bar, ok, dt, V)

@@ -313,10 +313,11 @@ def _put(S, i, d):
 
 
 @_jit
-def _front(x, u, w, prm, knots, inner, C3, Wt, tmp, f, S, Rv):
+def _front(x, u, w, prm, knots, inner, C3, Wt, tmp, f, S, Rv, seed):
     """One sample up to the rotor networks: the frame (R_ib and (u_r, v_r, w_r) into Rv), the
     flow angles and the schedule's terms (duals into S).  The torch model's arithmetic
-    (`NetworkLoads.__call__`, forces only), each line on duals."""
+    (`NetworkLoads.__call__`, forces only), each line on duals.  The duals' directions are
+    (u_r, v_r, w_r) (seed 0) or the rates (p, q, r) (seed 1, `rate_jacobian`)."""
     cf, sf = math.cos(x[3]), math.sin(x[3])
     ct, st = math.cos(x[4]), math.sin(x[4])
     cp, sp = math.cos(x[5]), math.sin(x[5])
@@ -328,9 +329,10 @@ def _front(x, u, w, prm, knots, inner, C3, Wt, tmp, f, S, Rv):
     for i in range(3):
         for j in range(3):
             Rv[3 * i + j] = R[i][j]
-    ur = (x[0] - (R[0][0] * w[0] + R[1][0] * w[1] + R[2][0] * w[2]), 1.0, 0.0, 0.0)
-    vr = (x[1] - (R[0][1] * w[0] + R[1][1] * w[1] + R[2][1] * w[2]), 0.0, 1.0, 0.0)
-    wr = (x[2] - (R[0][2] * w[0] + R[1][2] * w[1] + R[2][2] * w[2]), 0.0, 0.0, 1.0)
+    v0 = 1.0 if seed == 0 else 0.0
+    ur = (x[0] - (R[0][0] * w[0] + R[1][0] * w[1] + R[2][0] * w[2]), v0, 0.0, 0.0)
+    vr = (x[1] - (R[0][1] * w[0] + R[1][1] * w[1] + R[2][1] * w[2]), 0.0, v0, 0.0)
+    wr = (x[2] - (R[0][2] * w[0] + R[1][2] * w[1] + R[2][2] * w[2]), 0.0, 0.0, v0)
     Rv[9], Rv[10], Rv[11] = ur[0], vr[0], wr[0]
     # aero.flow
     vh = _sqrt(_add(_add(_mul(ur, ur), _mul(vr, vr)), _const(EPS * EPS)))
@@ -354,6 +356,9 @@ def _front(x, u, w, prm, knots, inner, C3, Wt, tmp, f, S, Rv):
     xi = (x[6] / om, x[7] / om, x[8] / om, u[0], u[1], u[2], u[3])
     for j in range(7):
         tmp[j, 0], tmp[j, 1], tmp[j, 2], tmp[j, 3] = xi[j], 0.0, 0.0, 0.0
+    if seed == 1:
+        for j in range(3):
+            tmp[j, 1 + j] = 1.0 / om
     turned = prm[TURNED] > 0.5
     c, s = _const(1.0), _const(0.0)
     if turned:  # schedule._direction: (1, 0) where the horizontal flow is ~0
@@ -361,7 +366,7 @@ def _front(x, u, w, prm, knots, inner, C3, Wt, tmp, f, S, Rv):
         c = _add(_scale(1.0 - none, cb), _const(none))
         s = _scale(1.0 - none, sb)
         for i in (0, 3):
-            a_, b_ = _const(xi[i]), _const(xi[i + 1])
+            a_, b_ = _dual(tmp, i), _dual(tmp, i + 1)
             xa = _add(_mul(c, a_), _mul(s, b_))
             xb = _sub(_mul(c, b_), _mul(s, a_))
             for e in range(4):
@@ -390,18 +395,19 @@ def _rotor_coefs(S, nn):
 
 
 @_jit
-def _middle(prm, box, S, Rv, li):
+def _middle(prm, box, S, Rv, li, seed):
     """One sample from its converged inflow li (a value) to the shroud networks' inputs: the
     inflow as a dual, V_f and k (duals into S); the out-of-box flags (1 alpha, 2 k, 4
     gamma)."""
     V = _dual(S, S_V)
     cz = _dual(S, S_C + 2)
-    ur, vr, wr = (Rv[9], 1.0, 0.0, 0.0), (Rv[10], 0.0, 1.0, 0.0), (Rv[11], 0.0, 0.0, 1.0)
+    v0 = 1.0 if seed == 0 else 0.0
+    ur, vr, wr = (Rv[9], v0, 0.0, 0.0), (Rv[10], 0.0, v0, 0.0), (Rv[11], 0.0, 0.0, v0)
     vt = prm[VT]
     mu2 = _add(_mul(ur, ur), _mul(vr, vr))
     vt2 = vt * vt
     mu2 = (mu2[0] / vt2, mu2[1] / vt2, mu2[2] / vt2, mu2[3] / vt2)
-    muz = (wr[0] / vt, 0.0, 0.0, 1.0 / vt)
+    muz = (wr[0] / vt, 0.0, 0.0, v0 / vt)
     vR = _scale(vt, _inflow_last(li, cz, mu2, muz, prm[FLOOR]))
     diff = _sub(vR, wr)
     sg = 1.0 if diff[0] > 0 else (-1.0 if diff[0] < 0 else 0.0)
@@ -422,14 +428,20 @@ def _middle(prm, box, S, Rv, li):
 
 
 @_jit
-def _back(x, prm, srate, S, Rv, nn, res):
+def _back(x, prm, srate, S, Rv, nn, res, seed):
     """One sample from the shroud networks' columns nn (3, 4): g (res[0:3]) and J = dg/dw
-    (res[3:12], row-major)."""
+    (res[3:12], row-major); with seed 1, dg/d(p, q, r) in J's place."""
     cb, sb, vf = _dual(S, S_CB), _dual(S, S_SB), _dual(S, S_VF)
     sx, sy = _rot(_dual(nn, 0), _dual(nn, 1), cb, sb)
     sz = _dual(nn, 2)
     fac = _div(_const(prm[DIAM] / 2), vf)
     rp, rq, rr = _scale(x[6], fac), _scale(x[7], fac), _scale(x[8], fac)
+    if seed == 1:  # d(rate * fac)/d rate = fac
+        rp, rq, rr = (
+            (rp[0], rp[1] + fac[0], rp[2], rp[3]),
+            (rq[0], rq[1], rq[2] + fac[0], rq[3]),
+            (rr[0], rr[1], rr[2], rr[3] + fac[0]),
+        )
     sx = _add(
         sx, _add(_add(_scale(srate[0, 0], rp), _scale(srate[1, 0], rq)), _scale(srate[2, 0], rr))
     )
@@ -445,6 +457,10 @@ def _back(x, prm, srate, S, Rv, nn, res):
         si = sx if i == 0 else (sy if i == 1 else sz)
         gi = _add(_scale(-fs, _dual(S, S_C + i)), _mul(qs, si))
         res[i] = gi[0] / mass
+        if seed == 1:
+            for j in range(3):
+                res[3 + 3 * i + j] = gi[1 + j] / mass
+            continue
         for j in range(3):  # dv_r/dw = -R_bi: J_ij = -sum_k dg_i/dv_k R[j][k]
             res[3 + 3 * i + j] = (
                 -(gi[1] * Rv[3 * j] + gi[2] * Rv[3 * j + 1] + gi[3] * Rv[3 * j + 2]) / mass
@@ -459,14 +475,15 @@ def _count(flags, counts):
 
 
 @_jit
-def _eval(x, u, w, tables, work, res, counts):
+def _eval(x, u, w, tables, work, res, counts, seed=0):
     """g and J (res (M, 12)) at M samples (x (M, 12), u (M, 4), w (M, 3)); out-of-box counts
-    added to counts.  The per-sample phases around the two batched network evaluations."""
+    added to counts.  The per-sample phases around the two batched network evaluations.
+    seed 1: dg/d(p, q, r) in J's place (`_front`)."""
     prm, knots, inner, C3, Wt, rot, shr, srate, box = tables
     tmp, f, S, Rv, NA, NB, NN, H1, H2, G1 = work
     M = x.shape[0]
     for m in range(M):
-        _front(x[m], u[m], w[m], prm, knots, inner, C3, Wt, tmp, f, S[m], Rv[m])
+        _front(x[m], u[m], w[m], prm, knots, inner, C3, Wt, tmp, f, S[m], Rv[m], seed)
         for e in range(4):
             NA[m, e], NB[m, e] = S[m, S_AL, e], S[m, S_GA, e]
     _net_batch(NA, NB, *rot, H1, H2, G1, NN)
@@ -488,12 +505,12 @@ def _eval(x, u, w, tables, work, res, counts):
             LI[3, m] = _newton_step(LI[3, m], LI[0, m], LI[1, m], LI[2, m], floor)
     for m in range(M):
         li = _inflow_fallback(LI[3, m], LI[0, m], LI[1, m], LI[2, m], floor)
-        _count(_middle(prm, box, S[m], Rv[m], li), counts)
+        _count(_middle(prm, box, S[m], Rv[m], li, seed), counts)
         for e in range(4):
             NB[m, e] = S[m, S_KP, e]
     _net_batch(NA, NB, *shr, H1, H2, G1, NN)
     for m in range(M):
-        _back(x[m], prm, srate, S[m], Rv[m], NN[m], res[m])
+        _back(x[m], prm, srate, S[m], Rv[m], NN[m], res[m], seed)
 
 
 @_jit
@@ -732,9 +749,10 @@ class NetworkKernel:
             z((M, 3, 4)), z((L, M, H)), z((L, M, H)), z((L, M, H)),
         )  # fmt: skip
 
-    def jacobian(self, x, u, w):
+    def jacobian(self, x, u, w, seed: int = 0):
         """(g (M, 3) [m/s^2], J = dg/dw (M, 3, 3) [1/s], outside-box counts (alpha, k, gamma))
-        at M samples of state x (M, 12), controls u (M, 4), NED wind w (M, 3) (numpy)."""
+        at M samples of state x (M, 12), controls u (M, 4), NED wind w (M, 3) (numpy).  seed 1:
+        J = dg/d(p, q, r) [m/s^2 / (rad/s)] instead (the duals seeded on the rates)."""
         x, u, w = (np.ascontiguousarray(a, dtype=float).reshape(-1, a.shape[-1]) for a in (x, u, w))
         if x.shape[1] != 12 or u.shape != (len(x), 4) or w.shape != (len(x), 3):
             raise ValueError(
@@ -742,7 +760,7 @@ class NetworkKernel:
             )
         res, counts = np.empty((len(x), 12)), np.zeros(3, dtype=np.int64)
         for i, j, work in chunks(len(x), self.work):
-            _eval(x[i:j], u[i:j], w[i:j], self.tables, work, res[i:j], counts)
+            _eval(x[i:j], u[i:j], w[i:j], self.tables, work, res[i:j], counts, int(seed))
         return res[:, :3], res[:, 3:].reshape(-1, 3, 3), counts
 
     def preconditioner(self, x, u, r_inv: float):
