@@ -50,12 +50,15 @@ def _lu_solve(A, B):
                 A[i, k] -= f * A[j, k]
             for c in range(m):
                 B[i, c] -= f * B[j, c]
-    for c in range(m):
-        for i in range(n - 1, -1, -1):
-            t = B[i, c]
-            for k in range(i + 1, n):
-                t -= A[i, k] * B[k, c]
-            B[i, c] = t / A[i, i]
+    # back substitution row by row, the columns innermost (contiguous; each entry's sum in
+    # the same order as column by column, so the same bits)
+    for i in range(n - 1, -1, -1):
+        for k in range(i + 1, n):
+            a = A[i, k]
+            for c in range(m):
+                B[i, c] -= a * B[k, c]
+        for c in range(m):
+            B[i, c] /= A[i, i]
     return logdet
 
 
@@ -110,7 +113,7 @@ def _update(x, P, H, R, y, e, S, work):
     """The measurement update of (x, P) by y = H s + v, v ~ N(0, R), in place: e, S the
     innovation and its covariance (written); work = (P H^T (n, d), H P (d, n), S's factors
     (d, d), S^-1 [H P | e] (d, n + 1)).  Returns the step's log-likelihood term."""
-    PHt, HP, A, X = work
+    PHt, HP, A, X, row = work
     n, d = x.shape[0], y.shape[0]
     _innovation(x, P, H, R, y, e, S, PHt, HP)
     A[:] = S
@@ -122,16 +125,15 @@ def _update(x, P, H, R, y, e, S, work):
     quad = 0.0
     for i in range(d):
         quad += e[i] * X[i, n]
-    for i in range(n):
-        acc = 0.0
+    for i in range(n):  # row i of P H^T S^-1 [H P | e], X's rows innermost (contiguous)
+        row[:] = 0.0
         for k in range(d):
-            acc += PHt[i, k] * X[k, n]
-        x[i] += acc
+            a = PHt[i, k]
+            for j in range(n + 1):
+                row[j] += a * X[k, j]
+        x[i] += row[n]
         for j in range(n):
-            acc = 0.0
-            for k in range(d):
-                acc += PHt[i, k] * X[k, j]
-            P[i, j] -= acc
+            P[i, j] -= row[j]
     for i in range(n):  # symmetric against round-off
         for j in range(i):
             P[i, j] = P[j, i] = 0.5 * (P[i, j] + P[j, i])
@@ -153,8 +155,15 @@ def _innovation(x, P, H, R, y, e, S, PHt, HP):
 
 @_jit
 def _work(n, d):
-    """Scratch of the updates: P H^T, H P, S's factors, S^-1 [H P | e]."""
-    return np.zeros((n, d)), np.zeros((d, n)), np.zeros((d, d)), np.zeros((d, n + 1))
+    """Scratch of the updates: P H^T, H P, S's factors, S^-1 [H P | e], a row of the gain's
+    product."""
+    return (
+        np.zeros((n, d)),
+        np.zeros((d, n)),
+        np.zeros((d, d)),
+        np.zeros((d, n + 1)),
+        np.zeros(n + 1),
+    )
 
 
 @_jit
@@ -302,6 +311,7 @@ def rts(F, vary, xf, Pf, xp, Pp, xs, Ps):
     M, K, n = xf.shape
     Gt, A, D, tmp, dx = (np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),
                          np.zeros((n, n)), np.zeros(n))  # fmt: skip
+    row = np.zeros(n)
     for c in range(K):
         xs[M - 1, c], Ps[M - 1, c] = xf[M - 1, c], Pf[M - 1, c]
         for k in range(M - 2, -1, -1):
@@ -317,13 +327,15 @@ def rts(F, vary, xf, Pf, xp, Pp, xs, Ps):
                 for j in range(n):
                     acc += Gt[j, i] * dx[j]
                 xs[k, c, i] = xf[k, c, i] + acc
-            _mm(D, Gt, tmp, False)  # (Ps - Pp) G^T, then G of it
+            _mm(D, Gt, tmp, False)  # (Ps - Pp) G^T, then G of it (rows of tmp innermost)
             for i in range(n):
+                row[:] = 0.0
+                for q in range(n):
+                    g = Gt[q, i]
+                    for j in range(n):
+                        row[j] += g * tmp[q, j]
                 for j in range(n):
-                    acc = 0.0
-                    for q in range(n):
-                        acc += Gt[q, i] * tmp[q, j]
-                    A[i, j] = Pf[k, c, i, j] + acc
+                    A[i, j] = Pf[k, c, i, j] + row[j]
             for i in range(n):
                 for j in range(n):
                     Ps[k, c, i, j] = 0.5 * (A[i, j] + A[j, i])
