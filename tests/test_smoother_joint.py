@@ -108,9 +108,11 @@ def model():
     return network_model(params, coefficient_set("networks", params))
 
 
-def test_split_linearisation_equals_autograd_of_the_rhs(model):
+@pytest.mark.parametrize("kernel", ["auto", "torch"])
+def test_split_linearisation_equals_autograd_of_the_rhs(model, kernel):
     """Only g and the moment rows go back through the networks; the kinematic rows are
-    differentiated apart: the Jacobians equal autograd of the full rhs (round-off)."""
+    differentiated apart (g's rows by the compiled kernel with "auto"): the Jacobians equal
+    autograd of the full rhs (round-off), and each sample is counted once."""
     rng = np.random.default_rng(1)
     N = 16
     x = np.zeros((N, 12))
@@ -122,7 +124,9 @@ def test_split_linearisation_equals_autograd_of_the_rhs(model):
     u = np.tile([0.05, 0.0, 0.0, 0.6], (N, 1)) + rng.normal(0, 0.02, (N, 4))
     w = rng.normal(0, 1, (N, 3))
     xt, ut, wt = (torch.as_tensor(a) for a in (x, u, w))
-    h, Jx, Jw = linearise_dynamics(model, xt, ut, wt, chunk=7)
+    model.loads.envelope.reset()
+    h, Jx, Jw = linearise_dynamics(model, xt, ut, wt, chunk=7, kernel=kernel)
+    assert model.loads.envelope.total == N
     with torch.enable_grad():
         xx, ww = xt.clone().requires_grad_(True), wt.clone().requires_grad_(True)
         f = model.rhs(xx, ut, ww)[:, :9]
@@ -134,6 +138,12 @@ def test_split_linearisation_equals_autograd_of_the_rhs(model):
     np.testing.assert_allclose(Jw[:, 3:], ref_w, rtol=0, atol=1e-10)
     g = model.specific_force(xt, ut, wt).numpy()
     np.testing.assert_allclose(h[:, :3], g, rtol=0, atol=1e-12)
+    with torch.enable_grad():
+        xx, ww = xt.clone().requires_grad_(True), wt.clone().requires_grad_(True)
+        ga = model.specific_force(xx, ut, ww)
+        rows = [torch.autograd.grad(ga[:, k].sum(), [xx, ww], retain_graph=True) for k in range(3)]
+    np.testing.assert_allclose(Jx[:, :3], torch.stack([r[0] for r in rows], 1), rtol=0, atol=1e-10)
+    np.testing.assert_allclose(Jw[:, :3], torch.stack([r[1] for r in rows], 1), rtol=0, atol=1e-10)
 
 
 def test_joint_config_errors_name_the_key():

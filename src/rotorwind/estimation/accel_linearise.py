@@ -17,14 +17,21 @@ import torch
 from .vt_kernel import NetworkKernel, add_counts
 
 
-def linearise(model, x, u, w, chunk: int = 20000, kernel: str = "auto"):
+def linearise(model, x, u, w, chunk: int = 20000, kernel: str = "auto", count: bool = True):
     """g (N,3), J_w (N,3,3), J_x (N,3,12) at (x, u, w) (tensors (N,12), (N,4), (N,3)), numpy
     out.  kernel "auto": the compiled model where it reproduces `model`, else (and with
-    "torch") autograd in chunks of `chunk` samples."""
-    k = NetworkKernel.for_model(model) if kernel == "auto" else None
+    "torch") autograd in chunks of `chunk` samples.  count: the compiled path adds its
+    evaluations to the model's envelope counter (off where the caller's own torch pass at
+    the same points counts them)."""
+    k = compiled_kernel(model, kernel)
     if k is None:
         return _autograd(model, x, u, w, chunk)
-    return _compiled(k, model, *(np.ascontiguousarray(t.numpy()) for t in (x, u, w)))
+    return _compiled(k, model, *(np.ascontiguousarray(t.numpy()) for t in (x, u, w)), count)
+
+
+def compiled_kernel(model, kernel: str = "auto"):
+    """The VT kernel of `model` where `linearise` uses it (kernel "auto"), else None."""
+    return NetworkKernel.for_model(model) if kernel == "auto" else None
 
 
 def _autograd(model, x, u, w, chunk):
@@ -45,12 +52,13 @@ def _autograd(model, x, u, w, chunk):
     return tuple(np.concatenate([o[k] for o in out]) for k in range(3))
 
 
-def _compiled(kernel: NetworkKernel, model, x, u, w):
+def _compiled(kernel: NetworkKernel, model, x, u, w, count: bool = True):
     """`linearise` by the compiled kernel (module doc); the network evaluations are counted
     once a sample, as the torch model counts its forward pass."""
     g, Jw, counts = kernel.jacobian(x, u, w)
     _, Jr, _ = kernel.jacobian(x, u, w, seed=1)
-    add_counts(getattr(model.loads, "envelope", None), len(x), counts)
+    if count:
+        add_counts(getattr(model.loads, "envelope", None), len(x), counts)
     R = _rotation(x[:, 3], x[:, 4], x[:, 5])  # (N, 3, 3) body -> NED
     Gv = -Jw @ R  # J_w = dg/dv_r dv_r/dw = -dg/dv_r R^T
     Jx = np.zeros((len(x), 3, 12))

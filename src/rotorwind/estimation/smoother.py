@@ -29,6 +29,7 @@ from scipy.ndimage import uniform_filter1d
 from ..errors import RotorwindError
 from ..mathops import unpack
 from ..vehicle.dynamics import attitude_trig, rigid_body_rhs, rotation_body_to_ned
+from .accel_linearise import compiled_kernel, linearise
 from .ekf_accel import AccelFilterConfig, AccelKalmanFilter, JointConfig
 from .linear_gaussian import TimeVarying, decorrelate, tv_smoother_compiled
 from .wind_process import discretise
@@ -62,10 +63,13 @@ def _kinematics(model, x):
     return torch.stack(rhs[:6], -1)
 
 
-def linearise_dynamics(model, x, u, w, chunk: int = 20000):
+def linearise_dynamics(model, x, u, w, chunk: int = 20000, kernel: str = "auto"):
     """h = (g, f_0..8) (N, 12): specific force and the rhs of the 9 smoothed states, with
     dh/dx (N, 12, 12) and dh/dw (N, 12, 3) [numpy].  Only g and the moment rows go back
-    through the load model (6 reverse passes); the kinematic rows are differentiated apart."""
+    through the load model; the kinematic rows are differentiated apart.  g's rows come from
+    the compiled kernel where there is one (`accel_linearise`), else from three more reverse
+    passes; the moment rows are three reverse passes of torch's model either way."""
+    compiled = compiled_kernel(model, kernel) is not None
     out = []
     for i in range(0, len(x), chunk):
         sl = slice(i, i + chunk)
@@ -73,13 +77,18 @@ def linearise_dynamics(model, x, u, w, chunk: int = 20000):
             xx = x[sl].detach().clone().requires_grad_(True)
             ww = w[sl].detach().clone().requires_grad_(True)
             xdot, g, _ = model.evaluate(xx, u[sl], ww)
-            gx, gw = _grads(g, [xx, ww], range(3))
+            if compiled:  # counted once, by the torch pass above
+                g, gw, gx = (
+                    torch.from_numpy(a) for a in linearise(model, x[sl], u[sl], w[sl], count=False)
+                )
+            else:
+                gx, gw = _grads(g, [xx, ww], range(3))
             mx, mw = _grads(xdot, [xx, ww], range(6, 9))
             xk = x[sl].detach().clone().requires_grad_(True)
             (kx,) = _grads(_kinematics(model, xk), [xk], range(6))
         Jx = torch.cat([gx, kx[:, :3] + gx, kx[:, 3:], mx], 1)
         Jw = torch.cat([gw, gw, torch.zeros_like(gw), mw], 1)
-        h = torch.cat([g, xdot[:, : len(STATES)]], 1).detach()
+        h = torch.cat([g.detach(), xdot[:, : len(STATES)].detach()], 1)
         out.append((h.numpy(), Jx.numpy(), Jw.numpy()))
     return tuple(np.concatenate([o[k] for o in out]) for k in range(3))
 
@@ -157,7 +166,12 @@ class WindSmoother(AccelKalmanFilter):
         )
         for p in range(jcfg.passes):
             lin = linearise_dynamics(
-                self.model, torch.as_tensor(x_bar), ut, torch.as_tensor(w), self.cfg.chunk
+                self.model,
+                torch.as_tensor(x_bar),
+                ut,
+                torch.as_tensor(w),
+                self.cfg.chunk,
+                self.cfg.kernel,
             )
             tv, nw = joint_model(
                 lin, disc, x, z, x_bar, w, ok, dt, self.sigma_x2, self.cfg.accel_sigma, jcfg
