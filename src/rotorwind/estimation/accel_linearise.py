@@ -34,14 +34,23 @@ def compiled_kernel(model, kernel: str = "auto"):
     return NetworkKernel.for_model(model) if kernel == "auto" else None
 
 
+def grad_chunks(x, w, chunk: int):
+    """(slice, x leaf, w leaf) for each chunk of `chunk` samples: detached copies of x and w
+    there that require grad (the autograd linearisations' inputs)."""
+    for i in range(0, len(x), chunk):
+        sl = slice(i, i + chunk)
+        yield (
+            sl,
+            x[sl].detach().clone().requires_grad_(True),
+            w[sl].detach().clone().requires_grad_(True),
+        )
+
+
 def _autograd(model, x, u, w, chunk):
     """Three batched reverse passes a chunk (a sample's output depends on its own inputs)."""
     out = []
-    for i in range(0, len(x), chunk):
-        sl = slice(i, i + chunk)
+    for sl, xx, ww in grad_chunks(x, w, chunk):
         with torch.enable_grad():
-            xx = x[sl].detach().clone().requires_grad_(True)
-            ww = w[sl].detach().clone().requires_grad_(True)
             g = model.specific_force(xx, u[sl], ww)
             rows = [
                 torch.autograd.grad(g[:, k].sum(), [xx, ww], retain_graph=k < 2) for k in range(3)

@@ -29,7 +29,7 @@ from scipy.ndimage import uniform_filter1d
 from ..errors import RotorwindError
 from ..mathops import unpack
 from ..vehicle.dynamics import attitude_trig, rigid_body_rhs, rotation_body_to_ned
-from .accel_linearise import compiled_kernel, linearise
+from .accel_linearise import compiled_kernel, grad_chunks, linearise
 from .ekf_accel import AccelFilterConfig, AccelKalmanFilter, JointConfig
 from .linear_gaussian import TimeVarying, decorrelate, tv_smoother_compiled
 from .wind_process import discretise
@@ -71,11 +71,8 @@ def linearise_dynamics(model, x, u, w, chunk: int = 20000, kernel: str = "auto")
     passes; the moment rows are three reverse passes of torch's model either way."""
     compiled = compiled_kernel(model, kernel) is not None
     out = []
-    for i in range(0, len(x), chunk):
-        sl = slice(i, i + chunk)
+    for sl, xx, ww in grad_chunks(x, w, chunk):
         with torch.enable_grad():
-            xx = x[sl].detach().clone().requires_grad_(True)
-            ww = w[sl].detach().clone().requires_grad_(True)
             xdot, g, _ = model.evaluate(xx, u[sl], ww)
             if compiled:  # counted once, by the torch pass above
                 g, gw, gx = (
