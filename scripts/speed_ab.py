@@ -4,8 +4,9 @@
 
 Alternates ROUNDS processes of each code (the old one through PYTHONPATH=OLD_CHECKOUT/src, run
 from OLD_CHECKOUT so it reads its own conf/): each flies the bench's case-3 flight and times, in
-CPU seconds, its simulation, then the EKF and the VT on it (one warm-up estimate each), REPEATS
-times. Prints each process's (min, median) and the ratio new / old of the minima over all.
+CPU seconds, its simulation, then the EKF, the accelerometer EKF, the smoother and the VT on it
+(one warm-up estimate each), REPEATS times. Prints each process's (min, median) and the ratio
+new / old of the minima over all.
 """
 
 from __future__ import annotations
@@ -34,12 +35,13 @@ setup = Setup.from_config(cfg)
 params = VehicleParams.from_config(cfg["vehicle"])
 coefs = coefficient_set("networks", params, None)
 design = SensorNoise.from_config(cfg["sensors"])
-out = {"sim": [], "ekf": [], "vt": []}
+ESTIMATORS = ("ekf", "ekf_accel", "smoother", "vt")
+out = {"sim": [], **{name: [] for name in ESTIMATORS}}
 for _ in range(int(sys.argv[1])):
     t0 = time.process_time()
     log = fly(setup, False).log
     out["sim"].append(time.process_time() - t0)
-    for name in ("ekf", "vt"):
+    for name in ESTIMATORS:
         est = build_estimator(cfg[name], params, design, coefs)
         estimate(est, log)  # warm-up
         t0 = time.process_time()
@@ -82,7 +84,7 @@ def main(argv: list[str]) -> None:
                 k: (round(min(v), 3), round(sorted(v)[len(v) // 2], 3)) for k, v in r.items()
             }
             print(name, summary)
-    for k in ("sim", "ekf", "vt"):
+    for k in runs["new"][0]:
         lo = {n: min(min(r[k]) for r in runs[n]) for n in runs}
         ratio = lo["new"] / lo["old"]
         print(f"{k}: new {lo['new']:.3f} s, old {lo['old']:.3f} s, new/old {ratio:.2f}")
