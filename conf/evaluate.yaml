@@ -41,7 +41,7 @@ variants:
     sensors: {accel_sigma_mps2: 0.0, velocity_sigma_mps: 0.0, angle_sigma_rad: 0.0, rate_sigma_radps: 0.0, position_xy_sigma_m: 0.0, position_z_sigma_m: 0.0}
     estimator_overrides:
       ekf: {initial_state: truth, initial_wind_sigma_mps: 0.0, wind_process_sigma: 8.56, state_process_sigma: [0.001, 0.001, 0.001, 1.0e-4, 1.0e-4, 1.0e-4, 0.0671, 0.0671, 0.0671, 0.01, 0.01, 0.01]}  # process noise tuned on the tuning set without noise (docs/tuning.md, study ekf_noise_free): the realistic setting is 3x worse there; no start-up from the true x(0), as the paper variant (without noise the tuning set is indifferent: J 0.0871 / 0.0872)
-n_jobs: 2                 # cases in parallel (joblib processes; a case's variants share its flights); 2 = this machine's cores; 1 = in this process
+n_jobs: 2                 # cases in parallel (processes forked from the evaluation's, which start with its imports; joblib's where the platform cannot fork; a case's variants share its flights); 2 = this machine's cores; 1 = in this process
 verbose: false
 
 hydra:

@@ -11,7 +11,9 @@ from __future__ import annotations
 import copy
 import inspect
 import json
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -198,6 +200,21 @@ def case_figure(name, case, log, estimates, variant, out_dir: Path):
     )
 
 
+def _case_results(cfg, variants, cases: dict, out_dir: Path, n_jobs: int):
+    """`case_job`'s results in the cases' order, as they come: in n_jobs processes forked from
+    this one where the platform forks (they start with its imports: torch, scipy, matplotlib,
+    the compiled kernels; joblib's loky workers, fresh interpreters, took ~7 s each to import
+    them again), else joblib's; n_jobs 1 (or one case): in this process."""
+    args = [(cfg, variants, n, c, out_dir) for n, c in cases.items()]
+    n_jobs = min(n_jobs, len(args))
+    if n_jobs > 1 and "fork" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("fork")
+        with ProcessPoolExecutor(n_jobs, mp_context=ctx) as pool:
+            yield from pool.map(case_job, *zip(*args, strict=True))
+        return
+    yield from Parallel(n_jobs=n_jobs, return_as="generator")(delayed(case_job)(*a) for a in args)
+
+
 def evaluate(cfg, out_dir: Path) -> dict:
     """The paper's cases end to end for every sensor variant: results JSON, tables and figures into
     out_dir (errors in m/s, times in s)."""
@@ -232,10 +249,10 @@ def evaluate(cfg, out_dir: Path) -> dict:
         "variants": {},
     }
     by_case = {}
-    jobs = (delayed(case_job)(cfg, variants, n, c, out_dir) for n, c in cases.items())
-    runner = Parallel(n_jobs=min(n_jobs, len(cases)), return_as="generator")
     with tqdm(total=len(names), desc="evaluate", unit="case") as bar:
-        for name, res in zip(cases, runner(jobs), strict=True):
+        for name, res in zip(
+            cases, _case_results(cfg, variants, cases, out_dir, n_jobs), strict=True
+        ):
             by_case[name] = res
             bar.update(1)
     for variant in variants:
