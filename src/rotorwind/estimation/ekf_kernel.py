@@ -37,6 +37,7 @@ from .vt_kernel import (
     V_HI,
     V_LO,
     VT,
+    ScratchCache,
     _inflow_fallback,
     _inflow_start,
     _jit,
@@ -373,7 +374,7 @@ def rk4_residuals(G, T, D, dt, rho):
                 rho[b, n, 3, i] = g0[i] + dt / 6 * incr - g1[i]
 
 
-class RhsKernel:
+class RhsKernel(ScratchCache):
     """The compiled f_NN of one network vehicle model (see module doc)."""
 
     def __init__(self, model):
@@ -387,7 +388,7 @@ class RhsKernel:
         (`vt_kernel.kernel_for`).  Memoised on the load model."""
         return kernel_for(cls, model, "_ekf_kernel", ROWS)
 
-    def work(self, M: int):
+    def _new_work(self, M: int):
         """Scratch of `_rhs` for M samples: inputs (7,), features (4 m + 28,), Q (M, NQ),
         network inputs (M,) x 2 and outputs (M, 6), hidden layers (L, M, H) x 2, inflow
         rows (4, M)."""

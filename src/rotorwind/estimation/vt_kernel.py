@@ -22,6 +22,7 @@ derivative of its last step from the converged point (what autograd differentiat
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -710,6 +711,24 @@ def kernel_for(cls, model, attr: str, outputs: tuple):
     return getattr(loads, attr) or None
 
 
+class ScratchCache:
+    """A kernel's scratch arrays kept for the next call of the same size, per thread (the
+    EKF's window sweeps repeat one call size: allocating and zeroing its ~2 MB at every call
+    was ~4 % of the filter's time).  Every kernel writes what it reads of them first, so
+    reused scratch gives the same values.  Subclasses build it in `_new_work(M)`."""
+
+    def work(self, M: int):
+        local = self.__dict__.get("_scratch") or self.__dict__.setdefault(
+            "_scratch", threading.local()
+        )
+        cache = local.__dict__.setdefault("by_size", {})
+        if M not in cache:
+            if len(cache) >= 4:  # a few sizes at a time: a window's, its tail's, a chunk's
+                cache.clear()
+            cache[M] = self._new_work(M)
+        return cache[M]
+
+
 def chunks(M: int, work):
     """(start, stop, scratch) over M samples in chunks of `EVAL_CHUNK`; work(n): the scratch
     of an n-sample chunk (built once for the full chunks)."""
@@ -720,7 +739,7 @@ def chunks(M: int, work):
         yield i, j, full if j - i == C else work(j - i)
 
 
-class NetworkKernel:
+class NetworkKernel(ScratchCache):
     """The compiled force path of one network vehicle model (see module doc): its folded
     networks, schedule plan and scalars as arrays."""
 
@@ -738,7 +757,7 @@ class NetworkKernel:
 
         return kernel_for(cls, model, "_kernel", tuple(FORCE_OUTPUTS))
 
-    def work(self, M: int):
+    def _new_work(self, M: int):
         """Scratch of `_eval` for batches of M samples: schedule inputs (7, 4), features
         (4 m + 28, 4), the duals S (M, NS, 4), frame Rv (M, 12), network inputs (M, 4) x 2 and
         outputs (M, 3, 4), hidden layers and gradients (L, M, H) x 3."""
