@@ -124,7 +124,7 @@ def test_both_solvers_agree_through_the_startup(model, noisy):
         (est,) = KalmanBucyFilter(model, cfg).estimate_batch(batch)
         out.append(est)
     seq, par = out
-    assert np.abs(par.wind - seq.wind).max() < 1e-9  # measured 6.7e-12 on a 12 s flight
+    assert np.abs(par.wind - seq.wind).max() < 1e-9  # measured 6.7e-12 on a 12 s flight (tol 1e-11)
     assert np.allclose(par.extra["wind_var"], seq.extra["wind_var"], rtol=1e-9, atol=1e-12)
     assert par.diagnostics["refreshes"] == seq.diagnostics["refreshes"]
     # the start-up ends inside the flight, so the steady refresh after it is compared too

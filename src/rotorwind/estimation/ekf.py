@@ -99,7 +99,7 @@ class EKFConfig:
     initial_wind_sigma: float = 0.0  # m/s, prior std of w_e(0) = 0; 0: the paper's steady gain
     solver: str = "parallel"
     window: int = 250  # samples in the sliding window of the parallel solver
-    tol: float = 1e-11  # sweep convergence: state change / max(1, |state|), parallel solver
+    tol: float = 1e-9  # sweep convergence: state change / max(1, |state|), parallel solver
     max_sweeps: int = 4  # sweeps without a committed sample before stepping on sequentially
     kernel: str = "auto"  # f_NN of the parallel solver's sweeps: compiled (ekf_kernel) | torch
 
