@@ -44,6 +44,8 @@ def test_compiled_linearisation_equals_autograd(model):
 
 
 def test_rotation_derivatives_are_the_rotations_slopes():
+    """The factorised derivatives (R = R_z R_y R_x) against central differences of the
+    project's rotation (`dynamics.rotation_body_to_ned`, through `_rotation`)."""
     rng = np.random.default_rng(1)
     ang = rng.uniform(-1.0, 1.0, (5, 3))
     dR = _rotation_derivatives(*ang.T)
@@ -55,3 +57,4 @@ def test_rotation_derivatives_are_the_rotations_slopes():
         assert np.allclose(dR[:, a], (up - down) / (2 * h), atol=1e-9)
     R = _rotation(*ang.T)
     assert np.allclose(R @ R.swapaxes(-1, -2), np.eye(3), atol=1e-14)
+    assert R[0, 2, 0] == pytest.approx(-np.sin(ang[0, 1]))  # R_31 = -sin theta

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ..vehicle.dynamics import rotation_body_to_ned
 from .vt_kernel import NetworkKernel, add_counts
 
 
@@ -80,21 +81,15 @@ def _compiled(kernel: NetworkKernel, model, x, u, w, count: bool = True):
 
 
 def _trig(phi, theta, psi):
-    """(cos phi, sin phi, cos theta, sin theta, cos psi, sin psi) of (N,) arrays."""
+    """(cos phi, sin phi, cos theta, sin theta, cos psi, sin psi) of (N,) numpy arrays (the
+    order of `dynamics.attitude_trig`, whose back-ends are floats and torch)."""
     return np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
 
 
 def _rotation(phi, theta, psi) -> np.ndarray:
-    """R_ib (N, 3, 3), body -> NED (3-2-1), as `dynamics.rotation_body_to_ned`."""
-    cf, sf, ct, st, cp, sp = _trig(phi, theta, psi)
-    return np.stack(
-        [
-            np.stack([ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp], -1),
-            np.stack([ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp], -1),
-            np.stack([-st, sf * ct, cf * ct], -1),
-        ],
-        -2,
-    )
+    """R_ib (N, 3, 3), body -> NED: `dynamics.rotation_body_to_ned` on numpy arrays."""
+    rows = rotation_body_to_ned(_trig(phi, theta, psi))
+    return np.stack([np.stack(r, -1) for r in rows], -2)
 
 
 def _rotation_derivatives(phi, theta, psi) -> np.ndarray:

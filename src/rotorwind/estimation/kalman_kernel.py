@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .vt_kernel import _jit, _jit_fast, numba
+from .vt_kernel import _inline, _jit, _jit_fast, numba
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 
@@ -198,6 +198,22 @@ def constant_filter(F, Q, C, P0, m, R, ok, xf, Pf, xp, Pp, e, S, ll):
             xf[k, c], Pf[k, c] = x, P
 
 
+@_inline
+def _sub_row(y, l, z):
+    """y (m, K) -= l (K,) * z (m, K): one step of a triangular solve for every candidate."""
+    for j in range(y.shape[0]):
+        for c in range(y.shape[1]):
+            y[j, c] -= l[c] * z[j, c]
+
+
+@_inline
+def _div_row(y, l):
+    """y (m, K) /= l (K,): a triangular solve's division by its diagonal, every candidate."""
+    for j in range(y.shape[0]):
+        for c in range(y.shape[1]):
+            y[j, c] /= l[c]
+
+
 @_jit_fast
 def candidates_loglik(F, Q, C, P0, m, R, ok, ll):
     """The innovation log-likelihood ll (K,) of `constant_filter` alone, for many candidates
@@ -272,24 +288,16 @@ def candidates_loglik(F, Q, C, P0, m, R, ok, ll):
             acc[c] = 0.0  # e^T S^-1 e + log det S
         for a in range(d):  # forward: Z = L^-1 [H P | e]; e^T S^-1 e = |L^-1 e|^2
             for q in range(a):
-                for j in range(n + 1):
-                    for c in range(K):
-                        Y[a, j, c] -= L[a, q, c] * Y[q, j, c]
-            for j in range(n + 1):
-                for c in range(K):
-                    Y[a, j, c] /= L[a, a, c]
+                _sub_row(Y[a], L[a, q], Y[q])
+            _div_row(Y[a], L[a, a])
             for c in range(K):
                 acc[c] += Y[a, n, c] * Y[a, n, c] + 2.0 * math.log(L[a, a, c])
         for c in range(K):
             ll[c] -= 0.5 * (acc[c] + d * LOG_2PI)
         for a in range(d - 1, -1, -1):  # back: Y = L^-T Z = S^-1 [H P | e]
             for q in range(a + 1, d):
-                for j in range(n + 1):
-                    for c in range(K):
-                        Y[a, j, c] -= L[q, a, c] * Y[q, j, c]
-            for j in range(n + 1):
-                for c in range(K):
-                    Y[a, j, c] /= L[a, a, c]
+                _sub_row(Y[a], L[q, a], Y[q])
+            _div_row(Y[a], L[a, a])
         for a in range(d):  # x += (H P)^T S^-1 e, P -= (H P)^T S^-1 H P
             for i in range(n):
                 for c in range(K):

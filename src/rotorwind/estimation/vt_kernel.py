@@ -318,7 +318,8 @@ def _front(x, u, w, prm, knots, inner, C3, Wt, tmp, f, S, Rv, seed):
     """One sample up to the rotor networks: the frame (R_ib and (u_r, v_r, w_r) into Rv), the
     flow angles and the schedule's terms (duals into S).  The torch model's arithmetic
     (`NetworkLoads.__call__`, forces only), each line on duals.  The duals' directions are
-    (u_r, v_r, w_r) (seed 0) or the rates (p, q, r) (seed 1, `rate_jacobian`)."""
+    (u_r, v_r, w_r) (seed 0) or the rates (p, q, r) (seed 1: `NetworkKernel.jacobian`'s
+    dg/d(p, q, r), `accel_linearise`)."""
     cf, sf = math.cos(x[3]), math.sin(x[3])
     ct, st = math.cos(x[4]), math.sin(x[4])
     cp, sp = math.cos(x[5]), math.sin(x[5])
