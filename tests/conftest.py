@@ -41,16 +41,20 @@ def pytest_configure(config):
     compiles the numba kernels once before the workers start (each module's `warm_up`, no
     torch; ~3 s when numba's on-disk cache holds them), so that the workers and the scripts
     they start load them instead of each compiling them (~80 s of compiling on a clean
-    clone: the VT's here, the EKF's and the Kalman recursions' in a second process beside
-    it, on the other core)."""
+    clone: the VT's here, the EKF's, the Kalman recursions' and the simulator's in a second process
+    beside it, on the other core)."""
     if not hasattr(config, "workerinput"):
         from rotorwind.estimation import vt_kernel
 
-        code = "from rotorwind.estimation import ekf_kernel as e, kalman_kernel as k\n"
-        helper = subprocess.Popen([sys.executable, "-c", code + "e.warm_up(); k.warm_up()"])
+        code = (
+            "from rotorwind.estimation import ekf_kernel as e, kalman_kernel as k\n"
+            "from rotorwind.flight import sim_loop as s\n"
+            "e.warm_up(); k.warm_up(); s.warm_up()"
+        )
+        helper = subprocess.Popen([sys.executable, "-c", code])
         vt_kernel.warm_up()
         if helper.wait():
-            raise RuntimeError("the numba warm-up of ekf_kernel and kalman_kernel failed")
+            raise RuntimeError("the numba warm-up of ekf_kernel, kalman_kernel and sim_loop failed")
     if getattr(config.option, "numprocesses", None) and not hasattr(config, "workerinput"):
         return
     import torch

@@ -16,9 +16,12 @@ from .. import config
 from ..constants import DEG
 from ..errors import ConfigError, EnvelopeError
 from ..gcpause import without_gc
+from ..jit import numba
 from ..vehicle.dynamics import STATE_NAMES, AnalyticLoads, VehicleModel
 from ..vehicle.kernel import AUX_NAMES, AnalyticRHS
+from . import sim_loop
 from .lqr import StabilityAugmentation
+from .wind import ShearWind
 
 
 @dataclass(frozen=True)
@@ -164,6 +167,9 @@ def simulate(
     Logs every `cfg.log_every` steps, including t = 0.
     """
     start = time.perf_counter()
+    if _compiles(model, sas, shear):
+        logs = _compiled(model, sas, wind_half, wind_left, x0, n_steps, cfg, progress, shear)
+        return _result(logs, start, sas)
     dt, every = cfg.dt, cfg.log_every
     h2, h6 = dt / 2, dt / 6
     wind = [tuple(w) for w in np.asarray(wind_half, dtype=float).tolist()]
@@ -202,16 +208,115 @@ def simulate(
             a + h6 * (b1 + 2 * b2 + 2 * b3 + b4)
             for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)  # noqa: B905
         ]
-    cols = list(zip(*rows, strict=True))
-    aux_arr = np.asarray(aux_rows)
+    cols = [np.asarray(c) for c in zip(*rows, strict=True)]
+    return _result((*cols, np.asarray(aux_rows)), start, sas)
+
+
+def _result(logs, start: float, sas) -> SimResult:
+    t, state, state_dot, controls, wind, accel, aux = logs
     return SimResult(
-        t=np.asarray(cols[0]),
-        state=np.asarray(cols[1]),
-        state_dot=np.asarray(cols[2]),
-        controls=np.asarray(cols[3]),
-        wind=np.asarray(cols[4]),
-        accel=np.asarray(cols[5]),
-        aux={name: aux_arr[:, i] for i, name in enumerate(AUX_NAMES)},
+        t=t,
+        state=state,
+        state_dot=state_dot,
+        controls=controls,
+        wind=wind,
+        accel=accel,
+        aux={name: aux[:, i] for i, name in enumerate(AUX_NAMES)},
         wall_time=time.perf_counter() - start,
         refreshes=sas.refreshes,
     )
+
+
+# -- the compiled loop (flight/sim_loop.py) ------------------------------------------------------
+
+
+def _compiles(model, sas, shear) -> bool:
+    """Whether `sim_loop.run` flies this closed loop: numba there, the analytic vehicle (the
+    kernel's model), the LQR of `lqr.StabilityAugmentation` itself (its law and drift test are
+    what the loop repeats) and no shear or a `ShearWind`'s."""
+    return (
+        numba is not None
+        and type(model) is VehicleModel
+        and type(model.loads) is AnalyticLoads
+        and type(sas) is StabilityAugmentation
+        and (shear is None or isinstance(getattr(shear, "__self__", None), ShearWind))
+    )
+
+
+def _shear_args(shear):
+    """(mode, (h_ref, exponent, ref (3), gradient (3))) of `sim_loop._wind`."""
+    if shear is None:
+        return sim_loop.NO_SHEAR, np.zeros(8)
+    sw = shear.__self__
+    if sw.gradient is not None:
+        return sim_loop.LINEAR_SHEAR, np.array([sw.ref_altitude_m, 0.0, *sw.ref, *sw.gradient])
+    return sim_loop.POWER_SHEAR, np.array([sw.ref_altitude_m, sw.exponent, *sw.ref, 0, 0, 0])
+
+
+def _references(sas: StabilityAugmentation, n_steps: int, dt: float):
+    """x_ref (3, S, 9), u_ref (3, S, 4) at each step's start, middle and end (the times the
+    Python loop passes to set_time); S = 1 without a plan."""
+    if sas.reference is None:
+        xr, ur = np.asarray(sas.x_ref, float), np.asarray(sas.u_ref, float)
+        return np.tile(xr, (3, 1, 1)), np.tile(ur, (3, 1, 1))
+    xr, ur = np.empty((3, n_steps + 1, 9)), np.empty((3, n_steps + 1, 4))
+    for n in range(n_steps + 1):
+        t = n * dt
+        for j, tj in enumerate((t, t + dt / 2, t + dt)):
+            a, b = sas.reference.at(tj)
+            xr[j, n], ur[j, n] = a, b
+    return xr, ur
+
+
+def _compiled(model, sas, wind_half, wind_left, x0, n_steps, cfg, progress, shear):
+    """`simulate` through `sim_loop.run`: the loop stops for what needs Python (a redesign, an
+    envelope error, a progress update) and goes on from the same step."""
+    dt, every, n_steps = float(cfg.dt), int(cfg.log_every), int(n_steps)  # one signature
+    wind = np.ascontiguousarray(wind_half, dtype=float)
+    ends = wind[2::2].copy() if wind_left is None else np.ascontiguousarray(wind_left, float)
+    rows = n_steps // every + 1
+    logs = (np.empty(rows), *(np.empty((rows, m)) for m in (12, 12, 4, 3, 3, len(AUX_NAMES))))
+    xr, ur = _references(sas, n_steps, dt)
+    c, x = AnalyticRHS(model.params).c, np.array(x0, dtype=float)
+    lo, hi = (float(v) for v in cfg.airspeed_range)
+    n, li, skip = 0, math.nan, 0
+    while True:
+        law = (*(np.ascontiguousarray(a, float) for a in (sas.gain, sas.x_lin, sas.scale)), xr, ur)
+        loop = (float(cfg.max_attitude), lo, hi, float(sas.cfg.threshold), skip)
+        pause = min(n_steps, (n // sim_loop.PAUSE_STEPS + 1) * sim_loop.PAUSE_STEPS)
+        n, code, li, airspeed = sim_loop.run(
+            c,
+            x,
+            n,
+            pause,
+            n_steps,
+            dt,
+            every,
+            loop,
+            law,
+            (wind, ends),
+            _shear_args(shear),
+            li,
+            logs,
+        )
+        skip = 0
+        if code == sim_loop.DONE:
+            break
+        t = n * dt
+        if code == sim_loop.PAUSE:
+            if progress is not None:
+                progress(n)
+        elif code == sim_loop.REDESIGN:  # the controller's own test and design (scipy)
+            sas.set_time(t)
+            before = sas.refreshes
+            sas(x.tolist())
+            skip = int(sas.refreshes == before)  # its test said no: go on with the same Gamma
+        else:  # the Python loop's check raises its EnvelopeError
+            if code == sim_loop.AIRSPEED:
+                _check_airspeed(t, x.tolist(), airspeed, cfg)
+            _check_finite(t, x.tolist(), cfg)
+            raise RuntimeError(f"sim_loop stopped at step {n} (code {code}); the check passed")
+    sas.set_time(n_steps * dt)  # where the Python loop leaves the controller's reference
+    if progress is not None:
+        progress(n_steps)
+    return logs

@@ -20,6 +20,7 @@ import rotorwind.estimation.factory  # noqa: E402, F401
 import rotorwind.evaluation.evaluate  # noqa: E402, F401
 import rotorwind.flight.run  # noqa: E402, F401
 from rotorwind.estimation import ekf_kernel, kalman_kernel, vt_kernel  # noqa: E402
+from rotorwind.flight import sim_loop  # noqa: E402
 
-for _kernel in (vt_kernel, ekf_kernel, kalman_kernel):
+for _kernel in (vt_kernel, ekf_kernel, kalman_kernel, sim_loop):
     _kernel.warm_up()
