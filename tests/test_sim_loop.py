@@ -81,7 +81,10 @@ def test_compiled_loop_is_the_python_loop(over):
 
 def test_linear_shear_is_the_python_loops():
     """The gradient form of the shear (the other branch of `sim_loop._wind`)."""
-    shear = "+case.wind.shear={ref_altitude_m: 90.0, ref_mps: [2.0, -1.0, 0.5], gradient_per_s: [0.05, 0.02, -0.01]}"
+    shear = (
+        "+case.wind.shear={ref_altitude_m: 90.0, ref_mps: [2.0, -1.0, 0.5], "
+        "gradient_per_s: [0.05, 0.02, -0.01]}"
+    )
     setup, inp = _inputs(["case=case3", "case.duration_s=3", shear])
     assert inp.shear is not None and inp.shear.__self__.gradient is not None
     compiled, _ = _fly(setup, inp, python=False)
