@@ -237,3 +237,42 @@ def test_noisy_copies_redraw_only_the_sensor_noise():
     sigma = np.asarray(sensors.state_sigma)
     na, nb = ((c.state - c.state_true) / sigma for c in (a, b))
     assert abs(np.corrcoef(na.ravel(), nb.ravel())[0, 1]) < 0.2
+
+
+def _task_inputs(overrides=()):
+    from rotorwind.config import to_plain
+    from rotorwind.evaluation.evaluate import case_config
+
+    cfg = to_plain(_cfg(list(overrides)))
+    cases = {n: case_config(n, None, None) for n in cfg["cases"]}
+    return cfg, cfg["variants"], cases
+
+
+def test_units_of_work_split_variants_and_put_the_longest_first():
+    """The shipped config: 5 cases x 3 variants share no estimate, so 15 units; the 20 s case
+    1 with the paper variant's two estimators is the least work and comes last."""
+    from rotorwind.evaluation.evaluate import _tasks
+
+    cfg, variants, cases = _task_inputs()
+    tasks = _tasks(cfg, variants, cases)
+    assert len(tasks) == 15 and all(len(m) == 1 for _, m in tasks)
+    assert sorted((n, m[0]["name"]) for n, m in tasks) == sorted(
+        (n, v["name"]) for n in cases for v in variants
+    )
+    assert tasks[-1][0] == "case1" and tasks[-1][1][0]["name"] == "paper"
+    work = [float(cases[n]["duration_s"]) * len(m[0].get("estimators") or cfg["estimators"])
+            for n, m in tasks]  # fmt: skip
+    assert work == sorted(work, reverse=True)
+
+
+def test_variants_that_share_an_estimate_stay_in_one_unit():
+    """A variant that differs from the first only in an override of an estimator it does not
+    run asks for the same estimates: one unit, in the config's order; the others apart."""
+    from rotorwind.evaluation.evaluate import _tasks
+
+    cfg, variants, cases = _task_inputs(["cases=[case3]"])
+    overrides = {**variants[0]["estimator_overrides"], "ekf_scheduled": {"tol": 1.0}}
+    twin = {**variants[0], "name": "twin", "estimator_overrides": overrides}
+    tasks = _tasks(cfg, [variants[0], variants[1], twin, variants[2]], cases)
+    names = sorted([v["name"] for v in m] for _, m in tasks)
+    assert names == [["noise_free"], ["paper"], ["realistic", "twin"]]

@@ -165,8 +165,8 @@ def run_case(cfg: dict, variant: dict, name: str, runs: _Runs, out_dir: Path) ->
 
 
 def case_job(cfg: dict, variants: list, name: str, case: dict, out_dir: Path) -> dict:
-    """Every variant of one case (a joblib job: variants share the case's flights and equal
-    estimates, so a case is the unit of work); {variant name: results}."""
+    """The given variants of one case (a unit of work: `_tasks` keeps variants that share an
+    estimate together, and they share the case's flights); {variant name: results}."""
     from ..tasks.common import setup_torch
 
     setup_torch()  # one torch thread in a worker process too
@@ -174,6 +174,37 @@ def case_job(cfg: dict, variants: list, name: str, case: dict, out_dir: Path) ->
     coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
     runs = _Runs(cfg, params, coefs, {name: case})
     return {v["name"]: run_case(cfg, v, name, runs, out_dir) for v in variants}
+
+
+def _estimate_keys(cfg: dict, variant: dict, case: dict) -> set:
+    """The (flight, estimator config) keys of `_Runs.estimate` that the variant asks for."""
+    sensors = _noise_key({**cfg["sensors"], **(variant.get("sensors") or {})})
+    names = variant.get("estimators") or cfg["estimators"]
+    return {
+        (sensors, json.dumps(estimator_config(cfg, e, case, variant), sort_keys=True, default=str))
+        for e in names
+    }
+
+
+def _tasks(cfg: dict, variants: list, cases: dict) -> list:
+    """(case name, [variants]) units of work, the most work first: each case's variants apart
+    (a flight costs ~0.1 s to fly again) except those that share an estimate, which stay in
+    one unit so that it is computed once.  Work: the case's duration times its estimates (5
+    cases on 2 processes left one idle for the last case; 15 units balance)."""
+    out = []
+    for name, case in cases.items():
+        groups = []  # [(keys, variants)], merged where the keys meet
+        for v in variants:
+            keys, members = _estimate_keys(cfg, v, case), [v]
+            for g in [g for g in groups if g[0] & keys]:
+                groups.remove(g)
+                keys, members = keys | g[0], g[1] + members
+            groups.append((keys, members))
+        for keys, members in groups:
+            order = [v for v in variants if v in members]  # the config's order
+            out.append((float(case["duration_s"]) * len(keys), name, order))
+    out.sort(key=lambda w: -w[0])  # stable: ties keep the config's order
+    return [(name, members) for _, name, members in out]
 
 
 def case_figure(name, case, log, estimates, variant, out_dir: Path):
@@ -201,18 +232,21 @@ def case_figure(name, case, log, estimates, variant, out_dir: Path):
 
 
 def _case_results(cfg, variants, cases: dict, out_dir: Path, n_jobs: int):
-    """`case_job`'s results in the cases' order, as they come: in n_jobs processes forked from
-    this one where the platform forks (they start with its imports: torch, scipy, matplotlib,
-    the compiled kernels; joblib's loky workers, fresh interpreters, took ~7 s each to import
-    them again), else joblib's; n_jobs 1 (or one case): in this process."""
-    args = [(cfg, variants, n, c, out_dir) for n, c in cases.items()]
+    """((case, variants), {variant: results}) of each of `_tasks`' units as they come: in n_jobs
+    processes forked from this one where the
+    platform forks (they start with its imports: torch, scipy, matplotlib, the compiled
+    kernels; joblib's loky workers, fresh interpreters, took ~7 s each to import them again),
+    else joblib's; n_jobs 1 (or one unit): in this process."""
+    tasks = _tasks(cfg, variants, cases)
+    args = [(cfg, members, n, cases[n], out_dir) for n, members in tasks]
     n_jobs = min(n_jobs, len(args))
     if n_jobs > 1 and "fork" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("fork")
         with ProcessPoolExecutor(n_jobs, mp_context=ctx) as pool:
-            yield from pool.map(case_job, *zip(*args, strict=True))
+            yield from zip(tasks, pool.map(case_job, *zip(*args, strict=True)), strict=True)
         return
-    yield from Parallel(n_jobs=n_jobs, return_as="generator")(delayed(case_job)(*a) for a in args)
+    parallel = Parallel(n_jobs=n_jobs, return_as="generator")
+    yield from zip(tasks, parallel(delayed(case_job)(*a) for a in args), strict=True)
 
 
 def evaluate(cfg, out_dir: Path) -> dict:
@@ -248,12 +282,11 @@ def evaluate(cfg, out_dir: Path) -> dict:
         "versions": versions(),
         "variants": {},
     }
-    by_case = {}
-    with tqdm(total=len(names), desc="evaluate", unit="case") as bar:
-        for name, res in zip(
-            cases, _case_results(cfg, variants, cases, out_dir, n_jobs), strict=True
-        ):
-            by_case[name] = res
+    by_case = {n: {} for n in names}
+    units = len(_tasks(cfg, variants, cases))
+    with tqdm(total=units, desc="evaluate", unit="case-variant") as bar:
+        for (name, _), res in _case_results(cfg, variants, cases, out_dir, n_jobs):
+            by_case[name].update(res)
             bar.update(1)
     for variant in variants:
         out["variants"][variant["name"]] = {
