@@ -128,9 +128,13 @@ def test_installed_wheel_runs_from_another_folder(tmp_path):
     shutil.rmtree(src)
     env = {**os.environ, "PYTHONPATH": str(site), "OPENBLAS_NUM_THREADS": "1"}
 
-    def run(*args):
+    def run(*args, jit=True):
         r = subprocess.run(
-            [sys.executable, *args], cwd=work, env=env, capture_output=True, text=True
+            [sys.executable, *args],
+            cwd=work,
+            env=env if jit else {**env, "NUMBA_DISABLE_JIT": "1"},
+            capture_output=True,
+            text=True,
         )
         assert r.returncode == 0, r.stderr[-2000:]
         return r.stdout
@@ -139,10 +143,11 @@ def test_installed_wheel_runs_from_another_folder(tmp_path):
         "-c", "import rotorwind.paths as p; print(p.__file__, p.CONF_DIR, p.CHECKPOINT_DIR)"
     )
     assert all(Path(x).is_relative_to(site) for x in where.split()), where
-    run("scripts/simulate.py", "case=case3", "case.duration_s=3", "hydra.run.dir=sim")
-    # the VT on the torch model: the installed copy's compiled kernels would be compiled
-    # afresh (numba's cache is per source path; ~25 s for the default smoother's), and what
-    # is tested is that the configs and networks are found
+    # The installed copy's compiled kernels would be compiled afresh (numba's cache is per
+    # source path: ~14 s for the simulator's loop, ~25 s for the default smoother's), and what
+    # is tested is that the configs and networks are found: the simulator's loop runs as the
+    # same functions in Python (NUMBA_DISABLE_JIT), the VT on the torch model
+    run("scripts/simulate.py", "case=case3", "case.duration_s=3", "hydra.run.dir=sim", jit=False)
     est_args = ["estimator=vt", "estimator.kernel=torch", "score_from_s=1"]
     run("scripts/estimate.py", "log=sim/flight.npz", *est_args, "hydra.run.dir=est")
     est = json.loads((work / "est" / "estimate.json").read_text())
