@@ -47,7 +47,9 @@ def _captured(setup, monkeypatch):
     return flight.result, got
 
 
-def test_batch_equals_single_level_flights(monkeypatch):
+@pytest.mark.parametrize("engine", ["auto", "arrays"])
+def test_batch_equals_single_level_flights(monkeypatch, engine):
+    """The compiled loop per flight ("auto") and the numpy batch give each flight its own."""
     torch.set_default_dtype(torch.float64)
     setups = [_setup("case3", 1.0, 3), _setup("case3", 1.0, 4), _setup("case1", 1.0)]
     singles, inputs = zip(*(_captured(s, monkeypatch) for s in setups), strict=True)
@@ -61,12 +63,13 @@ def test_batch_equals_single_level_flights(monkeypatch):
         first["n_steps"],
         first["cfg"],
         wind_left=np.stack([i["wind_left"] for i in inputs]),
+        engine=engine,
     )
     for b, single in enumerate(singles):
         np.testing.assert_array_equal(res.t, single.t)
         for name in ("state", "controls", "wind", "accel", "state_dot"):
             diff = np.abs(getattr(res, name)[b] - getattr(single, name)).max()
-            assert diff <= TOL, (b, name, diff)
+            assert diff <= (TOL if engine == "arrays" else 0.0), (b, name, diff)
         assert res.refreshes[b] == single.refreshes
     # the flights differ (turbulence seeds, speeds): the comparison is not of one flight
     assert np.abs(res.state[0] - res.state[1]).max() > 1e-4
@@ -76,6 +79,11 @@ def test_batch_equals_single_level_flights(monkeypatch):
 def test_shear_refused():
     with pytest.raises(ConfigError, match="shear"):
         batch_simulate(None, [], np.zeros((0, 3, 3)), np.zeros((0, 12)), 1, None, shear=abs)
+
+
+def test_unknown_engine_names_the_key():
+    with pytest.raises(ConfigError, match="engine"):
+        batch_simulate(None, [], np.zeros((0, 3, 3)), np.zeros((0, 12)), 1, None, engine="gpu")
 
 
 def test_level_ensemble_flight_zero_is_fly():
@@ -100,7 +108,8 @@ PLAN = (
 )
 
 
-def test_batch_equals_single_with_a_plan(monkeypatch):
+@pytest.mark.parametrize("engine", ["auto", "arrays"])
+def test_batch_equals_single_with_a_plan(monkeypatch, engine):
     """A 3 s deceleration plan (moving reference, 13 gain refreshes): the same refreshes and
     the same flight; measured state 2.2e-11, controls 4.0e-12, accel 2.1e-10 (the redesigns
     amplify round-off), within TOL."""
@@ -117,6 +126,7 @@ def test_batch_equals_single_with_a_plan(monkeypatch):
         got["n_steps"],
         got["cfg"],
         wind_left=got["wind_left"][None],
+        engine=engine,
     )
     assert res.refreshes == [single.refreshes]
     for name in ("state", "controls", "accel"):

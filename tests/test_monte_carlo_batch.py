@@ -28,12 +28,13 @@ def _setup(case, seed, duration=2.0):
     return Setup.from_config(_cfg("simulate", over))
 
 
-@pytest.mark.parametrize("chunk", [2, 512])
-def test_batched_seeds_are_fly(chunk):
-    """Three seeds of case 5 (sinusoid + turbulence), in chunks of 2 (two chunks) and in one:
-    every logged array of each flight is fly()'s, and the seeds' flights differ."""
+@pytest.mark.parametrize(("engine", "chunk"), [("auto", 512), ("arrays", 2), ("arrays", 512)])
+def test_batched_seeds_are_fly(engine, chunk):
+    """Three seeds of case 5 (sinusoid + turbulence), compiled one by one, and as numpy
+    arrays in chunks of 2 (two chunks) and in one: every logged array of each flight is
+    fly()'s, and the seeds' flights differ."""
     setups = [_setup("case5", s) for s in (0, 1, 2)]
-    flights = fly_batch(setups, chunk=chunk)
+    flights = fly_batch(setups, chunk=chunk, engine=engine)
     for setup, got in zip(setups, flights, strict=True):
         want = fly(setup, progress=False)
         for name in ("state", "accel", "state_true", "accel_true", "controls", "state_dot_true"):

@@ -77,27 +77,31 @@ def test_shared_gain_law_is_the_per_flight_law(ensemble):
     assert np.abs(ctl.law(x)[:, 1] - ctl.law(x)[:, 0]).max() > 1e-6
 
 
+@pytest.mark.parametrize("engine", ["auto", "arrays"])
 @pytest.mark.parametrize(
     ("flight", "component", "value"),
     [(2, 2, np.nan), (1, 3, 1.5), (0, 0, 80.0)],
     ids=["non-finite", "attitude", "airspeed"],
 )
-def test_envelope_errors_name_the_flight(ensemble, flight, component, value):
+def test_envelope_errors_name_the_flight(ensemble, flight, component, value, engine):
     """A bad initial state in one flight (NaN speed, 86 deg roll, 80 m/s forward speed): an
     EnvelopeError naming that flight, from the scalar test's fallback."""
     _, (model, sases, wh, x0, n, sim, wl) = ensemble
     x0 = x0.copy()
     x0[flight, component] = value
     with pytest.raises(EnvelopeError, match=f"flight {flight} of the batch"):
-        bs.batch_simulate(model, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl)
+        bs.batch_simulate(model, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl, engine=engine)
 
 
 def test_level_batch_is_the_single_flight_to_round_off(ensemble):
-    """Flight 0 of the batch is fly()'s flight: measured state 7.6e-19, controls 3.5e-18,
-    accel 1.8e-15 m/s^2; asserted 1e-14 / 1e-14 / 1e-12."""
+    """Flight 0 of the numpy batch is fly()'s flight: measured state 7.6e-19, controls
+    3.5e-18, accel 1.8e-15 m/s^2; asserted 1e-14 / 1e-14 / 1e-12 (the compiled engine's is
+    fly()'s bit for bit: test_batch_simulate)."""
     setup, (model, sases, wh, x0, n, sim, wl) = ensemble
     single = fly(setup, progress=False).result
-    res = bs.batch_simulate(model, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl)
+    res = bs.batch_simulate(
+        model, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl, engine="arrays"
+    )
     assert np.abs(res.state[0] - single.state).max() <= 1e-14
     assert np.abs(res.accel[0] - single.accel).max() <= 1e-12
     assert np.abs(res.controls[0] - single.controls).max() <= 1e-14
@@ -114,7 +118,9 @@ def test_generic_path_batch_is_the_kernel_batch(ensemble):
     torch.set_default_dtype(torch.float64)
     _, (model, sases, wh, x0, _, sim, wl) = ensemble
     n = 30
-    a = bs.batch_simulate(model, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl)
+    a = bs.batch_simulate(
+        model, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl, engine="arrays"
+    )
     generic = VehicleModel(model.params, _GenericLoads(model.params))
     b = bs.batch_simulate(generic, copy.deepcopy(sases), wh, x0, n, sim, wind_left=wl)
     assert np.abs(a.state - b.state).max() <= 1e-12

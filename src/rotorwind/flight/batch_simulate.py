@@ -1,7 +1,11 @@
 """Closed-loop simulation of B flights at once (ensembles, Monte Carlo; issue 14).
 
 The same closed loop as `flight.simulate.simulate`: x' = f(x, u_ref - Gamma dx, w), the law
-evaluated at every RK4 stage, the same wind arrays (half-step samples and left limits).  The
+evaluated at every RK4 stage, the same wind arrays (half-step samples and left limits).  Where
+the single flight's compiled loop flies every flight of the batch (`engine="auto"`: numba, the
+analytic vehicle, `StabilityAugmentation`s; `flight/sim_loop.py`), the flights are flown one
+after another through it: each is then its single flight bit for bit, ~4 us a flight-step.
+Otherwise (`engine="arrays"`, or no numba, or another load model) the
 analytic vehicle runs through its flattened kernel (`vehicle.kernel.AnalyticRHS`) on float64
 numpy arrays of one chunk of flights, state as (12, B) (a component is a contiguous (B,) row,
 so every kernel op is one ufunc over the chunk); another load model goes through
@@ -26,7 +30,9 @@ from ..gcpause import without_gc
 from ..vehicle.dynamics import AnalyticLoads, VehicleModel
 from ..vehicle.kernel import AUX_NAMES, AnalyticRHS
 from .lqr import N_REG
-from .simulate import SimConfig, SimResult
+from .simulate import SimConfig, SimResult, _compiled, _compiles
+
+ENGINES = ("auto", "arrays")
 
 AUX = AUX_NAMES
 # flights per chunk: amortises the per-op overhead of the ~250 ufuncs of a stage (measured on the
@@ -227,18 +233,24 @@ def batch_simulate(
     wind_left: np.ndarray | None = None,
     shear=None,
     chunk: int = CHUNK,
+    engine: str = "auto",
 ) -> BatchSimResult:
     """RK4 of B closed loops at once; wind_half (B, 2 n_steps + 1, 3), x0 (B, 12), wind_left
     (B, n_steps, 3) or None (then wind_half[:, 2::2]); one controller per flight in `sases`;
-    flights are flown `chunk` at a time."""
+    engine "auto": the compiled single-flight loop per flight where it applies, else (and
+    with "arrays") numpy arrays of `chunk` flights at a time."""
     if shear is not None:
         raise ConfigError("case.wind.shear", "the batched simulator has no altitude shear")
+    if engine not in ENGINES:
+        raise ConfigError("engine", f"unknown {engine!r}; one of {ENGINES}")
     start = time.perf_counter()
     wh = np.asarray(wind_half, dtype=float)
     ends = wh[:, 2::2] if wind_left is None else np.asarray(wind_left, dtype=float)
     x0 = np.asarray(x0, dtype=float)
     if wh.shape[0] != x0.shape[0] or len(sases) != x0.shape[0]:
         raise ConfigError("batch", "wind, initial states and controllers must have B rows each")
+    if engine == "auto" and all(_compiles(model, s, None) for s in sases):
+        return _one_by_one(model, sases, wh, ends, x0, n_steps, cfg, start)
     parts, refreshes = [], []
     for lo in range(0, x0.shape[0], max(1, int(chunk))):
         sl = slice(lo, lo + max(1, int(chunk)))
@@ -267,6 +279,32 @@ def batch_simulate(
         aux={a: aux[..., i] for i, a in enumerate(AUX)},
         wall_time=time.perf_counter() - start,
         refreshes=refreshes,
+    )
+
+
+def _one_by_one(model, sases, wh, ends, x0, n_steps, cfg, start) -> BatchSimResult:
+    """The flights one after another through the compiled loop (`simulate._compiled`)."""
+    B, rows = len(sases), n_steps // cfg.log_every + 1
+    out = [np.empty((B, rows, m)) for m in (12, 12, 4, 3, 3, len(AUX))]
+    c = AnalyticRHS(model.params).c
+    for b in range(B):
+        try:
+            logs = _compiled(model, sases[b], wh[b], ends[b], x0[b], n_steps, cfg, None, None, c)
+        except EnvelopeError as err:
+            raise EnvelopeError(f"flight {b} of the batch: {err}") from None
+        for arr, log in zip(out, logs[1:], strict=True):
+            arr[b] = log
+    state, state_dot, controls, wind, accel, aux = out
+    return BatchSimResult(
+        t=np.arange(rows) * cfg.dt * cfg.log_every,
+        state=state,
+        state_dot=state_dot,
+        controls=controls,
+        wind=wind,
+        accel=accel,
+        aux={a: aux[..., i] for i, a in enumerate(AUX)},
+        wall_time=time.perf_counter() - start,
+        refreshes=[s.refreshes for s in sases],
     )
 
 
@@ -303,7 +341,7 @@ def level_ensemble(setup, n_flights: int, duration: float | None = None):
     return model, sases, np.stack(halves), x0, n_steps, sim, np.stack(lefts)
 
 
-def fly_batch(setups, chunk: int = CHUNK) -> list:
+def fly_batch(setups, chunk: int = CHUNK, engine: str = "auto") -> list:
     """`run.fly` of each setup, the closed loops flown together by `batch_simulate`: the same
     trims, controllers, wind and sensor-noise draws as fly(setup), flight by flight (e.g. one
     case's Monte-Carlo seeds).  The setups must share vehicle, simulator config and duration,
@@ -333,6 +371,7 @@ def fly_batch(setups, chunk: int = CHUNK) -> list:
         first.sim,
         wind_left=np.stack([i.wind_left for i in inputs]),
         chunk=chunk,
+        engine=engine,
     )
     return [
         finish(s, i, res.flight(b)) for b, (s, i) in enumerate(zip(setups, inputs, strict=True))

@@ -258,7 +258,7 @@ def _references(sas: StabilityAugmentation, n_steps: int, dt: float):
     Python loop passes to set_time); S = 1 without a plan."""
     if sas.reference is None:
         xr, ur = np.asarray(sas.x_ref, float), np.asarray(sas.u_ref, float)
-        return np.tile(xr, (3, 1, 1)), np.tile(ur, (3, 1, 1))
+        return np.array((xr, xr, xr))[:, None], np.array((ur, ur, ur))[:, None]
     xr, ur = np.empty((3, n_steps + 1, 9)), np.empty((3, n_steps + 1, 4))
     for n in range(n_steps + 1):
         t = n * dt
@@ -268,22 +268,24 @@ def _references(sas: StabilityAugmentation, n_steps: int, dt: float):
     return xr, ur
 
 
-def _compiled(model, sas, wind_half, wind_left, x0, n_steps, cfg, progress, shear):
+def _compiled(model, sas, wind_half, wind_left, x0, n_steps, cfg, progress, shear, c=None):
     """`simulate` through `sim_loop.run`: the loop stops for what needs Python (a redesign, an
-    envelope error, a progress update) and goes on from the same step."""
+    envelope error, a progress update) and goes on from the same step.  c: the kernel's
+    `Constants` of model.params, when the caller has them (a batch: once for all flights)."""
     dt, every, n_steps = float(cfg.dt), int(cfg.log_every), int(n_steps)  # one signature
     wind = np.ascontiguousarray(wind_half, dtype=float)
     ends = wind[2::2].copy() if wind_left is None else np.ascontiguousarray(wind_left, float)
     rows = n_steps // every + 1
     logs = (np.empty(rows), *(np.empty((rows, m)) for m in (12, 12, 4, 3, 3, len(AUX_NAMES))))
     xr, ur = _references(sas, n_steps, dt)
-    c, x = AnalyticRHS(model.params).c, np.array(x0, dtype=float)
+    c = AnalyticRHS(model.params).c if c is None else c
+    x = np.array(x0, dtype=float)
     lo, hi = (float(v) for v in cfg.airspeed_range)
     n, li, skip = 0, math.nan, 0
     while True:
         law = (*(np.ascontiguousarray(a, float) for a in (sas.gain, sas.x_lin, sas.scale)), xr, ur)
         loop = (float(cfg.max_attitude), lo, hi, float(sas.cfg.threshold), skip)
-        pause = min(n_steps, (n // sim_loop.PAUSE_STEPS + 1) * sim_loop.PAUSE_STEPS)
+        pause = (n // sim_loop.PAUSE_STEPS + 1) * sim_loop.PAUSE_STEPS  # past the end: none
         n, code, li, airspeed = sim_loop.run(
             c,
             x,
