@@ -266,9 +266,13 @@ def batch_simulate(
         )
         parts.append(cols)
         refreshes += [s.refreshes for s in ctl.sases]
-    state, state_dot, controls, wind, accel, aux = (
-        np.concatenate(c, 0) for c in zip(*parts, strict=True)
-    )
+    logs = [np.concatenate(c, 0) for c in zip(*parts, strict=True)]
+    return _batch_result(logs, cfg, start, refreshes)
+
+
+def _batch_result(logs, cfg: SimConfig, start: float, refreshes: list) -> BatchSimResult:
+    """The result of logs (state, state_dot, controls, wind, accel, aux), each (B, N, ...)."""
+    state, state_dot, controls, wind, accel, aux = logs
     return BatchSimResult(
         t=np.arange(state.shape[1]) * cfg.dt * cfg.log_every,
         state=state,
@@ -294,18 +298,7 @@ def _one_by_one(model, sases, wh, ends, x0, n_steps, cfg, start) -> BatchSimResu
             raise EnvelopeError(f"flight {b} of the batch: {err}") from None
         for arr, log in zip(out, logs[1:], strict=True):
             arr[b] = log
-    state, state_dot, controls, wind, accel, aux = out
-    return BatchSimResult(
-        t=np.arange(rows) * cfg.dt * cfg.log_every,
-        state=state,
-        state_dot=state_dot,
-        controls=controls,
-        wind=wind,
-        accel=accel,
-        aux={a: aux[..., i] for i, a in enumerate(AUX)},
-        wall_time=time.perf_counter() - start,
-        refreshes=[s.refreshes for s in sases],
-    )
+    return _batch_result(out, cfg, start, [s.refreshes for s in sases])
 
 
 def level_ensemble(setup, n_flights: int, duration: float | None = None):

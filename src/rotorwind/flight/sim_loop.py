@@ -9,6 +9,10 @@ What needs Python stops the loop and is done there: a gain redesign (scipy's Ric
 then the loop goes on from the same step), an envelope error (raised with the Python loop's
 message), a progress update (the loop pauses every `PAUSE_STEPS`).  The arithmetic is the
 Python loop's, operation for operation, so the two give the same flight (tests/test_sim_loop.py).
+
+numba's on-disk cache of `run` is keyed by this file alone: after an edit of the kernel's
+functions (vehicle/kernel.py) a stale `run` would still hold the old ones.  The flight test
+above then fails (the Python loop calls the recompiled kernel); touch this file to rebuild.
 """
 
 from __future__ import annotations

@@ -176,14 +176,9 @@ def airspeed(x, w):
     """(trig of phi, theta, psi, body airspeed v - R^T w): the wind turned by psi into the
     heading frame, then by theta, phi."""
     phi, th, psi = x[3], x[4], x[5]
-    cf, sf, ct, st, cp, sp = (
-        np.cos(phi),
-        np.sin(phi),
-        np.cos(th),
-        np.sin(th),
-        np.cos(psi),
-        np.sin(psi),
-    )
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(th), np.sin(th)
+    cp, sp = np.cos(psi), np.sin(psi)
     sfst, cfst, sfct, cfct = sf * st, cf * st, sf * ct, cf * ct
     ug, vg, wg = w[0], w[1], w[2]
     a, b = cp * ug + sp * vg, cp * vg - sp * ug
