@@ -87,3 +87,19 @@ def test_printed_keys_are_written():
     assert len(printed) > 10
     missing = {k for k in printed - timed if f'"{k}"' not in source}
     assert not missing, missing
+
+
+def test_runs_are_interleaved_and_each_gets_its_median():
+    """The figures are timed in turn (A B C, C B A, A B C), each its median of `repeats`."""
+    from rotorwind.evaluation.bench import _interleaved_medians
+
+    order = []
+
+    class _Bar:
+        def update(self, n):
+            pass
+
+    runs = {k: (lambda k=k: order.append(k)) for k in "ABC"}
+    out = _interleaved_medians(runs, 3, _Bar())
+    assert order == list("ABCCBAABC")
+    assert set(out) == set("ABC") and all(v >= 0 for v in out.values())

@@ -82,11 +82,27 @@ def _timed_floor(args, bar) -> float:
     return t
 
 
-def _estimator_times(est_cfgs: dict, params, sensors, coefs, log, repeats, bar) -> dict:
+def _interleaved_medians(runs: dict, repeats: int, bar) -> dict:
+    """{key: median wall time [s]} of each run, the runs taken in turn (forwards, then
+    backwards, ...) rather than each `repeats` times in a row: this host's speed moves by up
+    to 40 % within a minute, and the ratios between the figures (EKF / VT, smoother / EKF)
+    should compare runs of one moment, not of two phases."""
+    times = {k: [] for k in runs}
+    for r in range(repeats):
+        for key in runs if r % 2 == 0 else list(runs)[::-1]:
+            start = time.perf_counter()
+            runs[key]()
+            times[key].append(time.perf_counter() - start)
+            bar.update(1)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
+def _estimator_runs(est_cfgs: dict, params, sensors, coefs, log) -> dict:
+    """{"<name>_s": one estimate of the log} for each estimator config."""
     out = {}
     for name, est_cfg in est_cfgs.items():
         est = build_estimator(est_cfg, params, sensors, coefs)
-        out[f"{name}_s"] = _median_time(lambda est=est: estimate(est, log), repeats, bar)
+        out[f"{name}_s"] = lambda est=est: estimate(est, log)
     return out
 
 
@@ -131,8 +147,9 @@ def bench(cfg, out_dir: Path) -> dict:
         flight = fly(setup, progress=False)
         log = flight.log
         bar.update(1)
-        out["sim_s"] = _median_time(lambda: fly(setup, progress=False), repeats, bar)
-        out.update(_estimator_times(est_cfgs, params, sensors, coefs, log, repeats, bar))
+        runs = {"sim_s": lambda: fly(setup, progress=False)}
+        runs.update(_estimator_runs(est_cfgs, params, sensors, coefs, log))
+        out.update(_interleaved_medians(runs, repeats, bar))
         vt = build_estimator(cfg["vt"], params, sensors, coefs)
         out["vt_floor_s"] = vt_floor(vt, log, repeats, bar)
         n = int(cfg.get("batch_flights", 1000))
