@@ -117,3 +117,19 @@ def test_warm_up_compiles_the_signature_simulate_uses():
     setup, inp = _inputs(["case=case3", "case.duration_s=1"])
     _fly(setup, inp, python=False)
     assert len(sim_loop.run.signatures) == before
+
+
+def test_short_wind_record_is_refused_before_the_loop_reads_it():
+    """The compiled loop does not check its indices: a wind record shorter than the steps
+    need is a ValueError naming it, not a read past the array."""
+    setup, inp = _inputs(["case=case3", "case.duration_s=1"])
+    sas = copy.deepcopy(inp.sas)
+    with pytest.raises(ValueError, match="wind_half"):
+        sim_module.simulate(
+            inp.model, sas, inp.wind_half[:-2], inp.trim.state, inp.n_steps, setup.sim
+        )
+    with pytest.raises(ValueError, match="wind_left"):
+        sim_module.simulate(
+            inp.model, sas, inp.wind_half, inp.trim.state, inp.n_steps, setup.sim,
+            wind_left=inp.wind_left[:-1],
+        )  # fmt: skip

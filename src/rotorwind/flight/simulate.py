@@ -273,52 +273,66 @@ def _compiled(model, sas, wind_half, wind_left, x0, n_steps, cfg, progress, shea
     envelope error, a progress update) and goes on from the same step.  c: the kernel's
     `Constants` of model.params, when the caller has them (a batch: once for all flights)."""
     dt, every, n_steps = float(cfg.dt), int(cfg.log_every), int(n_steps)  # one signature
-    wind = np.ascontiguousarray(wind_half, dtype=float)
-    ends = wind[2::2].copy() if wind_left is None else np.ascontiguousarray(wind_left, float)
+    wind, ends, x = _loop_inputs(wind_half, wind_left, x0, n_steps)
     rows = n_steps // every + 1
     logs = (np.empty(rows), *(np.empty((rows, m)) for m in (12, 12, 4, 3, 3, len(AUX_NAMES))))
     xr, ur = _references(sas, n_steps, dt)
     c = AnalyticRHS(model.params).c if c is None else c
-    x = np.array(x0, dtype=float)
     lo, hi = (float(v) for v in cfg.airspeed_range)
     n, li, skip = 0, math.nan, 0
     while True:
         law = (*(np.ascontiguousarray(a, float) for a in (sas.gain, sas.x_lin, sas.scale)), xr, ur)
         loop = (float(cfg.max_attitude), lo, hi, float(sas.cfg.threshold), skip)
         pause = (n // sim_loop.PAUSE_STEPS + 1) * sim_loop.PAUSE_STEPS  # past the end: none
-        n, code, li, airspeed = sim_loop.run(
-            c,
-            x,
-            n,
-            pause,
-            n_steps,
-            dt,
-            every,
-            loop,
-            law,
-            (wind, ends),
-            _shear_args(shear),
-            li,
-            logs,
-        )
-        skip = 0
+        args = (n, pause, n_steps, dt, every, loop, law, (wind, ends), _shear_args(shear), li)
+        n, code, li, airspeed = sim_loop.run(c, x, *args, logs)
         if code == sim_loop.DONE:
             break
-        t = n * dt
-        if code == sim_loop.PAUSE:
-            if progress is not None:
-                progress(n)
-        elif code == sim_loop.REDESIGN:  # the controller's own test and design (scipy)
-            sas.set_time(t)
-            before = sas.refreshes
-            sas(x.tolist())
-            skip = int(sas.refreshes == before)  # its test said no: go on with the same Gamma
-        else:  # the Python loop's check raises its EnvelopeError
-            if code == sim_loop.AIRSPEED:
-                _check_airspeed(t, x.tolist(), airspeed, cfg)
-            _check_finite(t, x.tolist(), cfg)
-            raise RuntimeError(f"sim_loop stopped at step {n} (code {code}); the check passed")
+        skip = _after_stop(code, n, x, airspeed, sas, cfg, progress)
     sas.set_time(n_steps * dt)  # where the Python loop leaves the controller's reference
     if progress is not None:
         progress(n_steps)
     return logs
+
+
+def _loop_inputs(wind_half, wind_left, x0, n_steps: int):
+    """The compiled loop's wind (2 n_steps + 1, 3), ends (n_steps, 3) and state (12,) as
+    contiguous float arrays, their shapes checked (the loop reads them unchecked)."""
+    wind = np.ascontiguousarray(wind_half, dtype=float)
+    ends = wind[2::2].copy() if wind_left is None else np.ascontiguousarray(wind_left, float)
+    x = np.array(x0, dtype=float)
+    for name, a, shape in (
+        ("wind_half", wind, (2 * n_steps + 1, 3)),
+        ("wind_left", ends, (n_steps, 3)),
+        ("x0", x, (12,)),
+    ):  # more wind samples than the steps read are fine (as in the Python loop)
+        if (
+            a.ndim != len(shape)
+            or a.shape[0] < shape[0]
+            or a.shape[1:] != shape[1:]
+            or (name == "x0" and a.shape != shape)
+        ):
+            raise ValueError(
+                f"simulate: {name} needs shape {shape} for {n_steps} steps, got {a.shape}"
+            )
+    return wind, ends, x
+
+
+def _after_stop(code, n: int, x, airspeed, sas, cfg, progress) -> int:
+    """What the loop stopped for at step n: a progress update, the controller's own redesign
+    (scipy), or the Python loop's envelope error.  Returns the next call's skip flag (1: the
+    controller's test said no, go on with the same Gamma)."""
+    t = n * cfg.dt
+    if code == sim_loop.PAUSE:
+        if progress is not None:
+            progress(n)
+        return 0
+    if code == sim_loop.REDESIGN:
+        sas.set_time(t)
+        before = sas.refreshes
+        sas(x.tolist())
+        return int(sas.refreshes == before)
+    if code == sim_loop.AIRSPEED:
+        _check_airspeed(t, x.tolist(), airspeed, cfg)
+    _check_finite(t, x.tolist(), cfg)
+    raise RuntimeError(f"sim_loop stopped at step {n} (code {code}); the check passed")
