@@ -276,3 +276,20 @@ def test_variants_that_share_an_estimate_stay_in_one_unit():
     tasks = _tasks(cfg, [variants[0], variants[1], twin, variants[2]], cases)
     names = sorted([v["name"] for v in m] for _, m in tasks)
     assert names == [["noise_free"], ["paper"], ["realistic", "twin"]]
+
+
+def test_coefficient_set_loaded_once_per_process():
+    """The units of one worker share the run's coefficient set (and the schedule memoised on
+    it); another vehicle gets its own."""
+    from dataclasses import replace
+
+    from rotorwind.config import to_plain
+    from rotorwind.evaluation.evaluate import _coefficients
+    from rotorwind.vehicle.params import VehicleParams
+
+    cfg = to_plain(_cfg([]))
+    params = VehicleParams.from_config(cfg["vehicle"])
+    assert _coefficients(cfg, params) is _coefficients(cfg, params)
+    other = replace(params, mass=params.mass * 1.01)
+    cfg_analytic = {**cfg, "coefficients": "analytic"}
+    assert _coefficients(cfg_analytic, other) is not _coefficients(cfg_analytic, params)

@@ -171,9 +171,21 @@ def case_job(cfg: dict, variants: list, name: str, case: dict, out_dir: Path) ->
 
     setup_torch()  # one torch thread in a worker process too
     params = VehicleParams.from_config(cfg["vehicle"])
-    coefs = coefficient_set(cfg.get("coefficients", "networks"), params, cfg.get("checkpoints"))
-    runs = _Runs(cfg, params, coefs, {name: case})
+    runs = _Runs(cfg, params, _coefficients(cfg, params), {name: case})
     return {v["name"]: run_case(cfg, v, name, runs, out_dir) for v in variants}
+
+
+_COEFFICIENTS: dict = {}  # (kind, checkpoints, vehicle digest) -> coefficient set
+
+
+def _coefficients(cfg: dict, params):
+    """The run's coefficient set, loaded once per process (a worker runs several units; the
+    operating schedule the estimators build is memoised on the set, ~0.05 s a unit)."""
+    kind, ckpt = cfg.get("coefficients", "networks"), cfg.get("checkpoints")
+    key = (kind, None if ckpt is None else str(ckpt), params.digest())
+    if key not in _COEFFICIENTS:
+        _COEFFICIENTS[key] = coefficient_set(kind, params, ckpt)
+    return _COEFFICIENTS[key]
 
 
 def _estimate_keys(cfg: dict, variant: dict, case: dict) -> set:
@@ -231,13 +243,12 @@ def case_figure(name, case, log, estimates, variant, out_dir: Path):
     )
 
 
-def _case_results(cfg, variants, cases: dict, out_dir: Path, n_jobs: int):
-    """((case, variants), {variant: results}) of each of `_tasks`' units as they come: in n_jobs
-    processes forked from this one where the
-    platform forks (they start with its imports: torch, scipy, matplotlib, the compiled
-    kernels; joblib's loky workers, fresh interpreters, took ~7 s each to import them again),
-    else joblib's; n_jobs 1 (or one unit): in this process."""
-    tasks = _tasks(cfg, variants, cases)
+def _case_results(cfg, tasks: list, cases: dict, out_dir: Path, n_jobs: int):
+    """((case, variants), {variant: results}) of each unit of `tasks` (`_tasks`) as it comes:
+    in n_jobs processes forked from this one where the platform forks (they start with its
+    imports: torch, scipy, matplotlib, the compiled kernels; joblib's loky workers, fresh
+    interpreters, took ~7 s each to import them again), else joblib's; n_jobs 1 (or one
+    unit): in this process."""
     args = [(cfg, members, n, cases[n], out_dir) for n, members in tasks]
     n_jobs = min(n_jobs, len(args))
     if n_jobs > 1 and "fork" in multiprocessing.get_all_start_methods():
@@ -272,9 +283,7 @@ def evaluate(cfg, out_dir: Path) -> dict:
     cfg["final_window_s"] = number(cfg, "final_window_s", lo=0.0, strict_lo=True)
     n_jobs = int(number(cfg, "n_jobs", lo=1))
     params = VehicleParams.from_config(cfg["vehicle"])  # a bad vehicle or checkpoint fails here,
-    coefficient_set(
-        cfg.get("coefficients", "networks"), params, cfg.get("checkpoints")
-    )  # not in a worker
+    _coefficients(cfg, params)  # not in a worker (which, forked, starts with it loaded)
     start = time.perf_counter()
     out = {
         "seed": cfg.get("seed"),
@@ -283,9 +292,9 @@ def evaluate(cfg, out_dir: Path) -> dict:
         "variants": {},
     }
     by_case = {n: {} for n in names}
-    units = len(_tasks(cfg, variants, cases))
-    with tqdm(total=units, desc="evaluate", unit="case-variant") as bar:
-        for (name, _), res in _case_results(cfg, variants, cases, out_dir, n_jobs):
+    tasks = _tasks(cfg, variants, cases)
+    with tqdm(total=len(tasks), desc="evaluate", unit="case-variant") as bar:
+        for (name, _), res in _case_results(cfg, tasks, cases, out_dir, n_jobs):
             by_case[name].update(res)
             bar.update(1)
     for variant in variants:

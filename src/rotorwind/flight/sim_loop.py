@@ -112,7 +112,7 @@ def run(c, x, n0, pause, n_steps, dt, every, loop, law, winds, shear, li, logs):
     moving = xr_t.shape[1] > 1
     h2, h6 = dt / 2, dt / 6
     u, us, w1, ws = np.empty(4), np.empty(4), np.empty(3), np.empty(3)
-    x2, x3, x4 = np.empty(12), np.empty(12), np.empty(12)
+    xs = np.empty(12)  # the stage state (each stage's x_dot is taken before the next)
     n = n0
     while True:
         if n == pause and n != n0:
@@ -146,10 +146,10 @@ def run(c, x, n0, pause, n_steps, dt, every, loop, law, winds, shear, li, logs):
             return n, DONE, li, 0.0
         wm = wind[2 * n + 1]
         xr, ur = xr_t[1, s], ur_t[1, s]
-        k2, li = _stage(c, x, h2, k1, x2, gain, xr, ur, wm, mode, sp, us, ws, li)
-        k3, li = _stage(c, x, h2, k2, x3, gain, xr, ur, wm, mode, sp, us, ws, li)
+        k2, li = _stage(c, x, h2, k1, xs, gain, xr, ur, wm, mode, sp, us, ws, li)
+        k3, li = _stage(c, x, h2, k2, xs, gain, xr, ur, wm, mode, sp, us, ws, li)
         xr, ur = xr_t[2, s], ur_t[2, s]
-        k4, li = _stage(c, x, dt, k3, x4, gain, xr, ur, ends[n], mode, sp, us, ws, li)
+        k4, li = _stage(c, x, dt, k3, xs, gain, xr, ur, ends[n], mode, sp, us, ws, li)
         for i in range(12):
             x[i] = x[i] + h6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
         n += 1

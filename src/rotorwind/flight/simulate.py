@@ -280,11 +280,12 @@ def _compiled(model, sas, wind_half, wind_left, x0, n_steps, cfg, progress, shea
     c = AnalyticRHS(model.params).c if c is None else c
     lo, hi = (float(v) for v in cfg.airspeed_range)
     n, li, skip = 0, math.nan, 0
+    shear_args = _shear_args(shear)
     while True:
         law = (*(np.ascontiguousarray(a, float) for a in (sas.gain, sas.x_lin, sas.scale)), xr, ur)
         loop = (float(cfg.max_attitude), lo, hi, float(sas.cfg.threshold), skip)
         pause = (n // sim_loop.PAUSE_STEPS + 1) * sim_loop.PAUSE_STEPS  # past the end: none
-        args = (n, pause, n_steps, dt, every, loop, law, (wind, ends), _shear_args(shear), li)
+        args = (n, pause, n_steps, dt, every, loop, law, (wind, ends), shear_args, li)
         n, code, li, airspeed = sim_loop.run(c, x, *args, logs)
         if code == sim_loop.DONE:
             break
